@@ -1,12 +1,12 @@
 //! The paper's experiment as a test (issue 4): our RSI server and the simulated KUKA controller
 //! with a compliant robot, over real UDP on loopback, fast pace.
 
-use rsi_server::engine::EngineConfig;
+use experiment::{paper_plans, run_closed_loop};
+use rsi_proto::engine::EngineConfig;
 use sim_robot::SimConfig;
-use sim_robot::experiment::{paper_plans, run_closed_loop};
 use sim_robot::udp::Pace;
 
-fn run(compensated: bool, compliance_error: f64) -> sim_robot::experiment::ClosedLoopRun {
+fn run(compensated: bool, compliance_error: f64) -> experiment::ClosedLoopRun {
     let mut sim = SimConfig::paper();
     sim.compliance_error = [compliance_error; 6];
     let (c, u) = paper_plans(&sim).unwrap();
@@ -24,7 +24,7 @@ fn run(compensated: bool, compliance_error: f64) -> sim_robot::experiment::Close
     .unwrap()
 }
 
-fn check_force_after_plunge(run: &sim_robot::experiment::ClosedLoopRun) {
+fn check_force_after_plunge(run: &experiment::ClosedLoopRun) {
     let weld: Vec<_> = run
         .records
         .iter()

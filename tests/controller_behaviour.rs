@@ -6,7 +6,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use rsi_server::protocol::{EthernetConfig, Root};
+use rsi_proto::protocol::{EthernetConfig, Root};
 use sim_robot::udp::{Pace, run_udp};
 use sim_robot::{SimConfig, Simulation};
 
@@ -161,7 +161,7 @@ fn holdon_1_keeps_the_last_correction_and_holdon_0_resets_it() {
     assert_eq!(r[51].corr_y_mm, 1.0);
 
     let xml =
-        rsi_server::protocol::DEFAULT_ETHERNET_CONFIG_XML.replace("HOLDON=\"1\"", "HOLDON=\"0\"");
+        rsi_proto::protocol::DEFAULT_ETHERNET_CONFIG_XML.replace("HOLDON=\"1\"", "HOLDON=\"0\"");
     let no_hold = run(
         EthernetConfig::from_xml(&xml, "holdon0.xml").unwrap(),
         script,

@@ -8,9 +8,9 @@ mod faults_support;
 use std::time::Duration;
 
 use faults_support::*;
-use rsi_server::core::{CoreConfig, PlanSwap};
-use rsi_server::engine::EngineConfig;
-use rsi_server::protocol::EthernetConfig;
+use rsi_proto::engine::EngineConfig;
+use rsi_proto::protocol::EthernetConfig;
+use rsi_proto::session::{CoreConfig, PlanSwap};
 
 #[test]
 fn controller_restart_mid_weld() {
@@ -156,7 +156,7 @@ fn plan_swap_waits_for_the_next_session() {
 /// (the watcher logs it and the server keeps its plan).
 #[test]
 fn a_plan_the_receive_list_cannot_carry_is_refused() {
-    let xml = rsi_server::protocol::DEFAULT_ETHERNET_CONFIG_XML.replace(
+    let xml = rsi_proto::protocol::DEFAULT_ETHERNET_CONFIG_XML.replace(
         "<ELEMENT TAG=\"RKorr.Z\" TYPE=\"DOUBLE\" INDX=\"3\" HOLDON=\"1\" />",
         "",
     );

@@ -92,13 +92,13 @@ fn without_the_delay_feedback_lost_replies_make_the_controller_step_too_far() {
             ..FaultConfig::default()
         },
         TIMEOUT,
-        rsi_server::core::CoreConfig {
+        rsi_proto::session::CoreConfig {
             delay: String::new(),
             ..Default::default()
         },
     );
     assert!(r.outcome.summary.completed);
-    let limit = rsi_server::engine::EngineConfig::from_plan(&paper_plan()).limits
+    let limit = rsi_proto::engine::EngineConfig::from_plan(&paper_plan()).limits
         [plan::Axis::Z.index()]
     .per_cycle;
     let steps = largest_applied_steps(&r.outcome.records);

@@ -7,7 +7,7 @@ use std::net::{SocketAddr, UdpSocket};
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
-use rsi_server::protocol::{EthernetConfig, Root};
+use rsi_proto::protocol::{EthernetConfig, Root};
 
 const BIN: &str = env!("CARGO_BIN_EXE_fsw-rsi");
 

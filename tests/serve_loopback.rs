@@ -6,8 +6,8 @@ use std::process::Command;
 use std::time::Duration;
 
 use plan::{Axis, PlanEvaluator};
-use rsi_server::engine::{CycleInput, Engine, EngineConfig};
-use rsi_server::protocol::{EthernetConfig, Root};
+use rsi_proto::engine::{CycleInput, Engine, EngineConfig};
+use rsi_proto::protocol::{EthernetConfig, Root};
 
 mod support;
 use support::{BIN, ServeProcess};

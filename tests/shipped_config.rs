@@ -1,6 +1,6 @@
 //! The shipped configuration files parse and agree with the embedded defaults.
 
-use rsi_server::protocol::{DEFAULT_ETHERNET_CONFIG_XML, EthernetConfig};
+use rsi_proto::protocol::{DEFAULT_ETHERNET_CONFIG_XML, EthernetConfig};
 use rsi_server::settings::ServeSettings;
 
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");

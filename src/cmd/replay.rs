@@ -7,8 +7,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
 use clap::Args;
-use rsi_server::core::RsiCore;
-use rsi_server::protocol::EthernetConfig;
+use rsi_proto::protocol::EthernetConfig;
+use rsi_proto::session::RsiCore;
 use rsi_server::replay::{Percentiles, extract_session, replay_in_process};
 
 use super::serve::load_settings;

@@ -6,8 +6,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::Context;
 use clap::Args;
-use rsi_server::core::RsiCore;
-use rsi_server::protocol::EthernetConfig;
+use rsi_proto::protocol::EthernetConfig;
+use rsi_proto::session::RsiCore;
 use rsi_server::record::{WireRecorder, session_comment};
 use rsi_server::server::{Direction, Server, apply_realtime};
 use rsi_server::settings::ServeSettings;
@@ -85,7 +85,7 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<()> {
         ),
         None => (
             EthernetConfig::default_imfree(),
-            plan::file::sha256_hex(rsi_server::protocol::DEFAULT_ETHERNET_CONFIG_XML.as_bytes()),
+            plan::file::sha256_hex(rsi_proto::protocol::DEFAULT_ETHERNET_CONFIG_XML.as_bytes()),
         ),
     };
     let ethernet_name = ethernet.source_name().to_string();

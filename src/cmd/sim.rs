@@ -7,10 +7,10 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::Context;
 use clap::{Args, ValueEnum};
-use rsi_server::engine::CorrectionMode;
-use rsi_server::protocol::EthernetConfig;
+use experiment::{ExperimentOptions, run_experiment};
+use rsi_proto::engine::CorrectionMode;
+use rsi_proto::protocol::EthernetConfig;
 use rsi_server::record::WireRecorder;
-use sim_robot::experiment::{ExperimentOptions, run_experiment};
 use sim_robot::udp::{Pace, run_udp};
 use sim_robot::{SimConfig, Simulation};
 

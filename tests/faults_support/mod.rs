@@ -9,8 +9,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use faults::{FaultConfig, Proxy, ProxyCounters};
-use rsi_server::core::{CoreConfig, RsiCore};
-use rsi_server::engine::EngineConfig;
+use rsi_proto::engine::EngineConfig;
+use rsi_proto::session::{CoreConfig, RsiCore};
 use rsi_server::server::{ControllerFilter, RealtimeOptions, Server, ServerOptions, ServerSummary};
 use sim_robot::controller::ControllerCounters;
 use sim_robot::sim::CycleRecord;
@@ -57,7 +57,7 @@ pub fn server_options() -> ServerOptions {
 /// A server on its own thread.
 pub struct Served {
     pub addr: SocketAddr,
-    pub swaps: std::sync::mpsc::Sender<rsi_server::core::PlanSwap>,
+    pub swaps: std::sync::mpsc::Sender<rsi_proto::session::PlanSwap>,
     stop: Arc<AtomicBool>,
     thread: std::thread::JoinHandle<ServerSummary>,
 }
@@ -68,7 +68,7 @@ pub fn serve(plan: &plan::Plan, options: ServerOptions) -> Served {
 
 pub fn serve_with(plan: &plan::Plan, options: ServerOptions, config: CoreConfig) -> Served {
     let core = RsiCore::new(
-        rsi_server::protocol::EthernetConfig::default_imfree(),
+        rsi_proto::protocol::EthernetConfig::default_imfree(),
         plan::PlanEvaluator::new(plan),
         EngineConfig::from_plan(plan),
         config,

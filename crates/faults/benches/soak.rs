@@ -22,9 +22,9 @@ use std::time::{Duration, Instant};
 
 use deflection::{Joints, KukaPose};
 use faults::{FaultConfig, Proxy};
-use rsi_server::core::{CoreConfig, RsiCore};
-use rsi_server::engine::EngineConfig;
-use rsi_server::protocol::EthernetConfig;
+use rsi_proto::engine::EngineConfig;
+use rsi_proto::protocol::EthernetConfig;
+use rsi_proto::session::{CoreConfig, RsiCore};
 use rsi_server::server::{ControllerFilter, RealtimeOptions, Server, ServerOptions};
 use sim_robot::controller::{ControllerSettings, KukaController, ReportedState};
 

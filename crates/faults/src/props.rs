@@ -26,10 +26,10 @@
 use std::sync::OnceLock;
 
 use plan::{Plan, PlanEvaluator};
-use rsi_server::core::{CoreConfig, Handled, RsiCore};
-use rsi_server::engine::{CycleInput, Engine, EngineConfig};
-use rsi_server::protocol::roundtrip::{self, ParseEmitParse};
-use rsi_server::protocol::{EthernetConfig, Root};
+use rsi_proto::engine::{CycleInput, Engine, EngineConfig};
+use rsi_proto::protocol::roundtrip::{self, ParseEmitParse};
+use rsi_proto::protocol::{EthernetConfig, Root};
+use rsi_proto::session::{CoreConfig, Handled, RsiCore};
 
 /// The compensated plan of the paper's path (as `fsw-rsi plan` writes it), used by the
 /// session properties.
@@ -163,7 +163,7 @@ const ZERO: [f64; 6] = [0.0; 6];
 fn check_against_held(
     limits: &EngineConfig,
     total: &[f64; 6],
-    snapshot: Option<rsi_server::engine::SessionSnapshot>,
+    snapshot: Option<rsi_proto::engine::SessionSnapshot>,
 ) -> Result<(), String> {
     check_envelope(limits, total, None)?;
     let Some(s) = snapshot else {

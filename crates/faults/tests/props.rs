@@ -156,7 +156,7 @@ fn rob_seeds() -> Vec<Vec<u8>> {
 
 fn config_seeds() -> Vec<Vec<u8>> {
     vec![
-        rsi_server::protocol::DEFAULT_ETHERNET_CONFIG_XML
+        rsi_proto::protocol::DEFAULT_ETHERNET_CONFIG_XML
             .as_bytes()
             .to_vec(),
         include_bytes!("../../../testdata/rsi-configs/fsw-rsi/kr10_monitor_ethernet.xml").to_vec(),
@@ -284,7 +284,7 @@ fn seeds_pass_and_round_trip() {
     for s in config_seeds() {
         faults::props::ethernet_config(&s).unwrap();
         let text = String::from_utf8_lossy(&s);
-        rsi_server::protocol::EthernetConfig::from_xml(&text, "seed").unwrap();
+        rsi_proto::protocol::EthernetConfig::from_xml(&text, "seed").unwrap();
     }
     faults::props::plan_file(faults::props::PAPER_PLAN_JSON.as_bytes()).unwrap();
     let cap = capture_seed();
@@ -296,7 +296,7 @@ fn seeds_pass_and_round_trip() {
 #[test]
 fn envelope_check_catches_a_jump() {
     let plan = faults::props::paper_plan();
-    let cfg = rsi_server::engine::EngineConfig::from_plan(&plan);
+    let cfg = rsi_proto::engine::EngineConfig::from_plan(&plan);
     let mut total = [0.0; 6];
     total[2] = -1.0;
     assert!(faults::props::check_envelope(&cfg, &total, Some(&[0.0; 6])).is_err());
@@ -314,9 +314,9 @@ fn envelope_check_catches_a_jump() {
 #[test]
 fn a_non_ascii_tag_is_an_error_not_a_panic() {
     for tag in ["aéé", "DEF_Teché1", "\u{b7}\u{b7}\u{b7}"] {
-        let xml = rsi_server::protocol::DEFAULT_ETHERNET_CONFIG_XML.replace("RKorr.X", tag);
+        let xml = rsi_proto::protocol::DEFAULT_ETHERNET_CONFIG_XML.replace("RKorr.X", tag);
         let r = std::panic::catch_unwind(|| {
-            rsi_server::protocol::EthernetConfig::from_xml(&xml, "non-ascii.xml").map(|_| ())
+            rsi_proto::protocol::EthernetConfig::from_xml(&xml, "non-ascii.xml").map(|_| ())
         });
         assert!(r.is_ok(), "TAG {tag:?}: the reader panicked");
     }

@@ -2,9 +2,9 @@
 //! plan inside the envelope, write the <Sen> reply (target: at most 2 µs median).
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use rsi_server::core::{CoreConfig, RsiCore};
-use rsi_server::engine::EngineConfig;
-use rsi_server::protocol::EthernetConfig;
+use rsi_proto::engine::EngineConfig;
+use rsi_proto::protocol::EthernetConfig;
+use rsi_proto::session::{CoreConfig, RsiCore};
 use std::hint::black_box;
 
 const TELEGRAM: &[u8] =

@@ -11,9 +11,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use hdrhistogram::Histogram;
-use rsi_server::core::{CoreConfig, RsiCore};
-use rsi_server::engine::EngineConfig;
-use rsi_server::protocol::EthernetConfig;
+use rsi_proto::engine::EngineConfig;
+use rsi_proto::protocol::EthernetConfig;
+use rsi_proto::session::{CoreConfig, RsiCore};
 use rsi_server::server::{
     ControllerFilter, RealtimeOptions, Server, ServerOptions, apply_realtime,
 };

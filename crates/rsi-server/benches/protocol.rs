@@ -11,7 +11,7 @@ use std::io::Write as _;
 use std::path::Path;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use rsi_server::protocol::{EthernetConfig, Root};
+use rsi_proto::protocol::{EthernetConfig, Root};
 
 const REAL: &[u8] = include_bytes!(concat!(
     env!("CARGO_MANIFEST_DIR"),

@@ -8,9 +8,9 @@ use std::net::SocketAddrV4;
 use std::time::Instant;
 
 use capture::{DatagramRef, PcapngHeader, PcapngWriter};
-use rsi_server::core::{CoreConfig, Handled, RsiCore};
-use rsi_server::engine::EngineConfig;
-use rsi_server::protocol::EthernetConfig;
+use rsi_proto::engine::EngineConfig;
+use rsi_proto::protocol::EthernetConfig;
+use rsi_proto::session::{CoreConfig, Handled, RsiCore};
 use rsi_server::replay::{extract_session, replay_in_process};
 
 const TELEGRAM: &str =

@@ -1,15 +1,10 @@
-//! rsi-server: the KUKA RSI (RobotSensorInterface) side of fsw-rsi.
+//! rsi-server: the I/O shell around the sans-IO protocol core ([`rsi_proto`]).
 //!
-//! - [`protocol`]: the sans-IO protocol core: `RSI_EthernetConfig.xml`, and the `<Rob>` and
-//!   `<Sen>` telegrams parsed from and written to byte strings without heap allocation;
-//! - [`engine`]: the correction engine and its safety envelope (sans-IO, counted in cycles);
-//! - [`core`]: one RSI session, a `<Rob>` datagram in and a `<Sen>` datagram out;
-//! - [`server`]: the blocking UDP loop; [`settings`]: its configuration file;
+//! - [`server`]: the blocking UDP loop on a real-time thread;
+//! - [`settings`]: its configuration file (`config/rsi-server.toml`);
+//! - [`record`]: recording what crosses the wire as pcapng;
 //! - [`replay`]: recorded sessions replayed against the current code.
 
-pub mod core;
-pub mod engine;
-pub mod protocol;
 pub mod record;
 pub mod replay;
 pub mod server;

@@ -6,8 +6,8 @@ use std::net::SocketAddrV4;
 
 use capture::{Capture, Datagram};
 
-use crate::core::{Handled, RsiCore, find_ipoc};
-use crate::protocol::{EthernetConfig, Root, Values};
+use rsi_proto::protocol::{EthernetConfig, Root, Values};
+use rsi_proto::session::{Handled, RsiCore, find_ipoc};
 
 /// One exchange found in a recording: a robot telegram and the server's recorded reply.
 #[derive(Debug, Clone, Copy)]
@@ -253,7 +253,7 @@ pub struct ReplayReport {
 pub const MISMATCHES_SHOWN: usize = 5;
 
 fn compare(
-    layout: &crate::protocol::Layout,
+    layout: &rsi_proto::protocol::Layout,
     recorded: &[u8],
     produced: &[u8],
     rv: &mut Values,

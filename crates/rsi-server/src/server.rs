@@ -26,8 +26,8 @@ use std::time::{Duration, Instant};
 
 use hdrhistogram::Histogram;
 
-use crate::core::{Handled, Ignored, PlanSwap, RsiCore};
-use crate::engine::SessionSnapshot;
+use rsi_proto::engine::SessionSnapshot;
+use rsi_proto::session::{Handled, Ignored, PlanSwap, RsiCore};
 
 /// Which controller addresses are answered.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -153,9 +153,9 @@ pub struct ServerSummary {
     /// Sessions that ended by a timeout.
     pub sessions_timed_out: u64,
     /// The session core's counters.
-    pub core: crate::core::CoreCounters,
+    pub core: rsi_proto::session::CoreCounters,
     /// The engine's counters.
-    pub engine: crate::engine::EngineCounters,
+    pub engine: rsi_proto::engine::EngineCounters,
     /// Receive-to-send time.
     pub turnaround: Turnaround,
 }
@@ -630,7 +630,7 @@ impl Server {
     }
 }
 
-fn log_session_start(flags: &crate::engine::CycleFlags, core: &RsiCore, from: SocketAddr) {
+fn log_session_start(flags: &rsi_proto::engine::CycleFlags, core: &RsiCore, from: SocketAddr) {
     let e = core.engine().counters();
     if flags.resumed {
         tracing::info!(controller = %from, sessions = e.sessions, "session resumed: the correction ramps from the value the controller holds");

@@ -8,13 +8,13 @@ use std::time::Duration;
 use plan::Axis;
 use serde::Deserialize;
 
-use crate::core::CoreConfig;
-use crate::engine::{
+use crate::server::{ControllerFilter, RealtimeOptions, ServerOptions};
+use rsi_proto::engine::{
     AxisLimit, CorrectionMode, DEFAULT_MARGIN_DEG, DEFAULT_MARGIN_MM, DEFAULT_PER_CYCLE_DEG,
     DEFAULT_PER_CYCLE_MM, DEFAULT_RAMP_IN_CYCLES, DEFAULT_RAMP_OUT_CYCLES,
     DEFAULT_RESTART_GAP_CYCLES, EngineConfig,
 };
-use crate::server::{ControllerFilter, RealtimeOptions, ServerOptions};
+use rsi_proto::session::CoreConfig;
 
 /// Why the configuration file is unusable.
 #[derive(Debug, thiserror::Error)]
@@ -243,14 +243,14 @@ impl ServeSettings {
     }
 
     /// A plan checked for a swap while serving: the envelope from these settings, the axes
-    /// against the controller's RECEIVE list (see [`crate::core::PlanSwap::prepare`]).
+    /// against the controller's RECEIVE list (see [`rsi_proto::session::PlanSwap::prepare`]).
     pub fn plan_swap(
         &self,
-        ethernet: &crate::protocol::EthernetConfig,
+        ethernet: &rsi_proto::protocol::EthernetConfig,
         plan: &plan::Plan,
-    ) -> Result<crate::core::PlanSwap, String> {
+    ) -> Result<rsi_proto::session::PlanSwap, String> {
         let engine = self.engine_config(plan)?;
-        crate::core::PlanSwap::prepare(ethernet, &self.protocol, plan, engine)
+        rsi_proto::session::PlanSwap::prepare(ethernet, &self.protocol, plan, engine)
             .map_err(|e| e.to_string())
     }
 

@@ -4,9 +4,9 @@
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use rsi_server::core::{CoreConfig, Handled, RsiCore};
-use rsi_server::engine::EngineConfig;
-use rsi_server::protocol::EthernetConfig;
+use rsi_proto::engine::EngineConfig;
+use rsi_proto::protocol::EthernetConfig;
+use rsi_proto::session::{CoreConfig, Handled, RsiCore};
 
 struct Counting;
 

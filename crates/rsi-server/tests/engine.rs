@@ -5,7 +5,7 @@
 
 use plan::{Axis, PlanEvaluator};
 use proptest::prelude::*;
-use rsi_server::engine::{CorrectionMode, CycleInput, Engine, EngineConfig};
+use rsi_proto::engine::{CorrectionMode, CycleInput, Engine, EngineConfig};
 
 fn engine(mode: CorrectionMode) -> (Engine, EngineConfig, PlanEvaluator) {
     let plan = plan::paper_plan();

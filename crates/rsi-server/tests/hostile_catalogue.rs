@@ -15,9 +15,9 @@ use std::sync::{Arc, OnceLock};
 use std::time::Duration;
 
 use plan::PlanEvaluator;
-use rsi_server::core::{CoreConfig, Handled, Ignored, RsiCore};
-use rsi_server::engine::EngineConfig;
-use rsi_server::protocol::{EthernetConfig, Malformed, Root, TelegramError};
+use rsi_proto::engine::EngineConfig;
+use rsi_proto::protocol::{EthernetConfig, Malformed, Root, TelegramError};
+use rsi_proto::session::{CoreConfig, Handled, Ignored, RsiCore};
 use rsi_server::server::{ControllerFilter, RealtimeOptions, Server, ServerOptions, ServerSummary};
 
 fn paper_plan() -> &'static plan::Plan {
@@ -121,7 +121,7 @@ enum Expect {
     /// Answered within the envelope; `degraded` as given, `check` on the flags.
     Reply {
         degraded: bool,
-        check: fn(&rsi_server::engine::CycleFlags) -> bool,
+        check: fn(&rsi_proto::engine::CycleFlags) -> bool,
     },
 }
 

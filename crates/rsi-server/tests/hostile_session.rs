@@ -6,9 +6,9 @@
 use std::sync::OnceLock;
 
 use plan::{Axis, PlanEvaluator};
-use rsi_server::core::{CoreConfig, Handled, PlanSwap, RsiCore};
-use rsi_server::engine::{CycleInput, Engine, EngineConfig, SessionSnapshot};
-use rsi_server::protocol::{EthernetConfig, Root};
+use rsi_proto::engine::{CycleInput, Engine, EngineConfig, SessionSnapshot};
+use rsi_proto::protocol::{EthernetConfig, Root};
+use rsi_proto::session::{CoreConfig, Handled, PlanSwap, RsiCore};
 use rsi_server::server::{STATE_RECORD_LEN, decode_state, encode_state};
 
 fn plan(compensate: bool) -> &'static plan::Plan {
@@ -53,7 +53,7 @@ fn telegram(ipoc: u64, x: f64, delay: u64) -> Vec<u8> {
     out
 }
 
-fn reply(core: &mut RsiCore, t: &[u8]) -> rsi_server::engine::CycleOutput {
+fn reply(core: &mut RsiCore, t: &[u8]) -> rsi_proto::engine::CycleOutput {
     let mut out = Vec::new();
     match core.handle(t, &mut out) {
         Handled::Reply { output, .. } => output,
@@ -279,7 +279,7 @@ fn the_ipoc_step_is_learned_across_a_lost_telegram() {
 #[test]
 fn with_holdon_0_a_lost_reply_restarts_from_zero() {
     let xml =
-        rsi_server::protocol::DEFAULT_ETHERNET_CONFIG_XML.replace("HOLDON=\"1\"", "HOLDON=\"0\"");
+        rsi_proto::protocol::DEFAULT_ETHERNET_CONFIG_XML.replace("HOLDON=\"1\"", "HOLDON=\"0\"");
     let p = plan(true);
     let mut c = RsiCore::new(
         EthernetConfig::from_xml(&xml, "holdon0.xml").unwrap(),

@@ -6,7 +6,7 @@ use std::alloc::{GlobalAlloc, Layout as AllocLayout, System};
 use std::cell::Cell;
 use std::path::Path;
 
-use rsi_server::protocol::{EthernetConfig, Root};
+use rsi_proto::protocol::{EthernetConfig, Root};
 
 /// Counts allocations (alloc, alloc_zeroed, realloc) made by the thread that armed it.
 struct Counting;

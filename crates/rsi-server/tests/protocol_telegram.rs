@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use rsi_server::protocol::{
+use rsi_proto::protocol::{
     EthernetConfig, Layout, Malformed, Root, TelegramError, Values, WriteError,
 };
 
@@ -200,7 +200,7 @@ fn malformed_xml_is_a_typed_error_with_its_offset() {
         (
             "<Rob><RIst X=1/><IPOC>1</IPOC></Rob>",
             Malformed::BadAttribute {
-                element: rsi_server::protocol::ShortStr::new("RIst"),
+                element: rsi_proto::protocol::ShortStr::new("RIst"),
             },
             5,
         ),
@@ -212,7 +212,7 @@ fn malformed_xml_is_a_typed_error_with_its_offset() {
         (
             "<Rob><DiL>1<!-- -->2</DiL><IPOC>1</IPOC></Rob>",
             Malformed::SplitText {
-                element: rsi_server::protocol::ShortStr::new("DiL"),
+                element: rsi_proto::protocol::ShortStr::new("DiL"),
             },
             19,
         ),

@@ -16,8 +16,8 @@
 //! back to `ipoc_start`, the correction and the Delay count restart at zero.
 
 use deflection::{Joints, KukaPose};
-use rsi_server::engine::CorrectionMode;
-use rsi_server::protocol::{EthernetConfig, Root, SlotId, Values};
+use rsi_proto::engine::CorrectionMode;
+use rsi_proto::protocol::{EthernetConfig, Root, SlotId, Values};
 
 /// The controller's settings.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]

@@ -10,9 +10,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod controller;
-pub mod experiment;
 pub mod force;
-pub mod plots;
 pub mod report;
 pub mod robot;
 pub mod sim;

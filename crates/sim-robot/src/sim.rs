@@ -8,7 +8,7 @@
 
 use deflection::{Configuration, KukaPose, RobotModel};
 use nalgebra::Vector3;
-use rsi_server::protocol::EthernetConfig;
+use rsi_proto::protocol::EthernetConfig;
 
 use crate::controller::{ControllerSettings, KukaController, ReportedState, Verdict};
 use crate::force::{ForceControlParams, ForceController, Phase, ProgramParams};

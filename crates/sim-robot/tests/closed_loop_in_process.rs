@@ -1,7 +1,7 @@
 //! The closed loop without sockets: the simulation answered by the server's session core.
 
-use rsi_server::core::{CoreConfig, Handled, RsiCore};
-use rsi_server::engine::EngineConfig;
+use rsi_proto::engine::EngineConfig;
+use rsi_proto::session::{CoreConfig, Handled, RsiCore};
 use sim_robot::{SimConfig, Simulation};
 
 fn plan(compensate: bool) -> plan::Plan {

@@ -102,7 +102,7 @@ impl Layout {
     /// empty.
     ///
     /// ```
-    /// use rsi_server::protocol::{EthernetConfig, Root};
+    /// use rsi_proto::protocol::{EthernetConfig, Root};
     ///
     /// let config = EthernetConfig::default_imfree();
     /// let layout = config.receive_layout();

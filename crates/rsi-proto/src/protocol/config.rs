@@ -32,7 +32,7 @@
 //! - The TAG rules and the `DEF_` built-ins are those of [`super::Layout::compile`].
 //! - A UTF-8 byte order mark is skipped; line ends may be LF or CRLF.
 
-use std::net::IpAddr;
+use core::net::IpAddr;
 use std::path::Path;
 
 use quick_xml::events::{BytesStart, Event};

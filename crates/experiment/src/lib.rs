@@ -8,12 +8,14 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use plan::{Plan, PlanOutcome};
-use rsi_server::core::{CoreConfig, RsiCore};
-use rsi_server::engine::{CorrectionMode, EngineConfig};
+use rsi_proto::engine::{CorrectionMode, EngineConfig};
+use rsi_proto::session::{CoreConfig, RsiCore};
 use rsi_server::server::{ControllerFilter, RealtimeOptions, Server, ServerOptions, ServerSummary};
 
-use crate::sim::{CycleRecord, RunSummary, SimConfig, Simulation};
-use crate::udp::{NetCounters, Pace, run_udp};
+use sim_robot::udp::{NetCounters, Pace, run_udp};
+use sim_robot::{CycleRecord, RunSummary, SimConfig, Simulation};
+
+pub mod plots;
 
 /// Why the experiment failed.
 #[derive(Debug, thiserror::Error)]
@@ -26,16 +28,16 @@ pub enum ExperimentError {
     Model(#[from] deflection::ModelError),
     /// The server could not be set up.
     #[error("server: {0}")]
-    Core(#[from] rsi_server::core::CoreError),
+    Core(#[from] rsi_proto::session::CoreError),
     /// The server failed.
     #[error("server: {0}")]
     Server(#[from] rsi_server::server::ServerError),
     /// The simulation or its network side failed.
     #[error("simulation: {0}")]
-    Net(#[from] crate::udp::NetError),
+    Net(#[from] sim_robot::udp::NetError),
     /// The simulation could not start.
     #[error("simulation: {0}")]
-    Sim(#[from] crate::sim::SimError),
+    Sim(#[from] sim_robot::SimError),
     /// Writing the outputs failed.
     #[error("{path}: {error}")]
     Write {
@@ -276,7 +278,7 @@ impl ExperimentReport {
         ] {
             let path = dir.join(name);
             plan::file::write_atomically(&path, |w| {
-                crate::report::write_records_csv(w, &run.records)
+                sim_robot::report::write_records_csv(w, &run.records)
             })
             .map_err(|e| match e {
                 plan::file::AtomicWriteError::Io { error, .. } => werr(&path, error),
@@ -284,7 +286,7 @@ impl ExperimentReport {
             })?;
             written.push(path);
         }
-        for (name, svg) in crate::plots::experiment_plots(self) {
+        for (name, svg) in plots::experiment_plots(self) {
             let path = dir.join(name);
             plan::file::write_atomically(&path, |w| w.write_all(svg.as_bytes())).map_err(|e| {
                 match e {

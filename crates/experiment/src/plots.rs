@@ -3,8 +3,9 @@
 
 use plotters::prelude::*;
 
-use crate::experiment::ExperimentReport;
-use crate::force::Phase;
+use sim_robot::force::Phase;
+
+use crate::ExperimentReport;
 
 /// How a series is drawn.
 #[derive(Debug, Clone, Copy)]
@@ -207,8 +208,7 @@ pub fn experiment_plots(r: &ExperimentReport) -> Vec<(&'static str, String)> {
             ),
         ));
     }
-    let weld = |run: &crate::experiment::ClosedLoopRun,
-                f: fn(&crate::sim::CycleRecord) -> (f64, f64)| {
+    let weld = |run: &crate::ClosedLoopRun, f: fn(&sim_robot::CycleRecord) -> (f64, f64)| {
         run.records
             .iter()
             .filter(|r| r.phase == Phase::Weld)
@@ -236,7 +236,7 @@ pub fn experiment_plots(r: &ExperimentReport) -> Vec<(&'static str, String)> {
             ],
         ),
     ));
-    let all = |run: &crate::experiment::ClosedLoopRun| {
+    let all = |run: &crate::ClosedLoopRun| {
         run.records
             .iter()
             .step_by(5)

@@ -455,7 +455,7 @@ impl RsiCore {
 
 /// The IPOC of a datagram found by a plain byte search (`<IPOC>digits</IPOC>`), for answering a
 /// telegram whose other values are unusable.
-pub(crate) fn find_ipoc(datagram: &[u8]) -> Option<u64> {
+pub fn find_ipoc(datagram: &[u8]) -> Option<u64> {
     const OPEN: &[u8] = b"<IPOC>";
     let start = datagram.windows(OPEN.len()).position(|w| w == OPEN)? + OPEN.len();
     let rest = &datagram[start..];

@@ -14,7 +14,7 @@
 //!   non-finite position holds the last good target (flagged);
 //! - an IPOC that goes backwards or jumps forward by more than `restart_gap_cycles` steps is a
 //!   controller restart: a new session, from zero (the controller's own correction restarts at
-//!   zero with RSI_ON). [`crate::core::RsiCore`] asks for a second telegram to confirm it and
+//!   zero with RSI_ON). [`crate::session::RsiCore`] asks for a second telegram to confirm it and
 //!   does not answer an IPOC a little older than the session's (a reordered datagram): see
 //!   [`Engine::check_ipoc`];
 //! - with reply feedback ([`Engine::step_with_delay`]: the controller's `Delay` count of late

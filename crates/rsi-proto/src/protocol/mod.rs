@@ -18,7 +18,7 @@
 //! AKorr A1..A6 in degrees. This module does not convert or interpret them.
 //!
 //! ```
-//! use rsi_server::protocol::{EthernetConfig, Root};
+//! use rsi_proto::protocol::{EthernetConfig, Root};
 //!
 //! let config = EthernetConfig::default_imfree();
 //! let rob = config.send_layout();
@@ -29,7 +29,7 @@
 //! assert_eq!(telegram.type_name, Some("KUKA"));
 //! assert_eq!(values.get(rob.slot("RIst.Y").unwrap()), Some(-835.1321));
 //! assert_eq!(telegram.missing_slots, 19); // RSol, AIPos, ASPos and Delay were not sent
-//! # Ok::<(), rsi_server::protocol::TelegramError>(())
+//! # Ok::<(), rsi_proto::protocol::TelegramError>(())
 //! ```
 
 #![forbid(unsafe_code)]
