@@ -2,7 +2,7 @@
 //! with a compliant robot, over real UDP on loopback, fast pace.
 
 use experiment::{paper_plans, run_closed_loop};
-use rsi_proto::engine::EngineConfig;
+use rsi_server::settings::ServeSettings;
 use sim_robot::SimConfig;
 use sim_robot::udp::Pace;
 
@@ -13,7 +13,7 @@ fn run(compensated: bool, compliance_error: f64) -> experiment::ClosedLoopRun {
     let plan = if compensated { c.plan } else { u.plan };
     run_closed_loop(
         &plan,
-        EngineConfig::from_plan(&plan),
+        &ServeSettings::default(),
         sim,
         Pace::Fast,
         // Lateness against the real cycle is measured by the real-time benchmark; here a

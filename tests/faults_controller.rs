@@ -45,7 +45,7 @@ fn controller_restart_mid_weld() {
     );
     assert_eq!(at.corr_z_mm, 0.0, "the controller restarts from zero");
     // Then the ramp-in from zero.
-    let z_limit = EngineConfig::from_plan(&plan).limits[plan::Axis::Z.index()].per_cycle;
+    let z_limit = EngineConfig::from_plan(&plan).limits[plan::Axis::Z].per_cycle;
     let next = &out.records[k + 1];
     assert!(next.corr_z_mm.abs() <= z_limit + 1e-4, "{}", next.corr_z_mm);
 }
@@ -60,7 +60,18 @@ fn plan_swap_waits_for_the_next_session() {
     let plan_a = paper_plan();
     let plan_b = uncompensated_plan();
     plan_a.save(&path).unwrap();
-    let served = serve(&plan_a, server_options());
+    // A short session timeout: the wait for a session to end is real time over UDP (the
+    // timeout itself is tested on an injected clock in crates/rsi-proto/tests/proto/clock.rs).
+    let timeout = Duration::from_millis(200);
+    let served = serve_with_policy(
+        &plan_a,
+        server_options(),
+        CoreConfig::default(),
+        rsi_proto::PeerPolicy {
+            session_timeout: timeout,
+            ..Default::default()
+        },
+    );
     let ethernet = EthernetConfig::default_imfree();
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let watcher = rsi_server::server::spawn_plan_watcher(
@@ -109,9 +120,9 @@ fn plan_swap_waits_for_the_next_session() {
         sim.records().to_vec()
     };
     let r1 = run(cell.clone(), Some(150));
-    // The session ends (500 ms without a telegram); the controller's next program is a new
+    // The session ends (no telegram for the timeout); the controller's next program is a new
     // RSI context: a new IPOC sequence and Delay count.
-    std::thread::sleep(Duration::from_millis(800));
+    std::thread::sleep(timeout * 5 / 2);
     let mut cell2 = cell.clone();
     cell2.controller.ipoc_start = 50_000_000;
     let r2 = run(cell2, None);

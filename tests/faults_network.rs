@@ -98,9 +98,8 @@ fn without_the_delay_feedback_lost_replies_make_the_controller_step_too_far() {
         },
     );
     assert!(r.outcome.summary.completed);
-    let limit = rsi_proto::engine::EngineConfig::from_plan(&paper_plan()).limits
-        [plan::Axis::Z.index()]
-    .per_cycle;
+    let limit =
+        rsi_proto::engine::EngineConfig::from_plan(&paper_plan()).limits[plan::Axis::Z].per_cycle;
     let steps = largest_applied_steps(&r.outcome.records);
     assert!(
         steps[1] > limit * 1.5,

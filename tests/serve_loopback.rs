@@ -7,6 +7,7 @@ use std::time::Duration;
 
 use plan::{Axis, PlanEvaluator};
 use rsi_proto::engine::{CycleInput, Engine, EngineConfig};
+use rsi_proto::ipoc::{IpocTracker, IpocVerdict};
 use rsi_proto::protocol::{EthernetConfig, Root};
 
 mod support;
@@ -34,12 +35,13 @@ fn ten_thousand_telegrams_each_answered_with_the_plans_correction() {
     let eval = PlanEvaluator::new(&plan);
     let cfg = EngineConfig::from_plan(&plan);
     let mut reference = Engine::new(eval.clone(), cfg.clone());
+    let mut clock = IpocTracker::new(cfg.restart_gap_cycles);
 
     let n = 10_000u64;
     let (x0, x1) = (1522.5, 777.229);
     let mut out = Vec::new();
     let mut buf = [0u8; 65536];
-    let mut prev = [0.0f64; 6];
+    let mut prev = plan::PerAxis::splat(0.0f64);
     for k in 0..n {
         let ipoc = 1_000_000 + 4 * k;
         let x = x0 + (x1 - x0) * k as f64 / (n - 1) as f64;
@@ -55,13 +57,16 @@ fn ten_thousand_telegrams_each_answered_with_the_plans_correction() {
         assert_eq!(t.type_name, Some("ImFree"));
         // The x sent is rounded to 4 decimals on the wire, like a real controller's.
         let x_wire = rob_values.get(x_slot).unwrap();
-        let want = reference.step(&CycleInput {
-            ipoc,
+        let IpocVerdict::Answer(continuity) = clock.observe(ipoc) else {
+            panic!("consecutive IPOC {ipoc} not answered by the reference");
+        };
+        let input = CycleInput {
             position: Some((x_wire * 1e4).round() / 1e4),
-            applied: None,
-        });
+            ..CycleInput::default()
+        };
+        let want = reference.step(&input, continuity);
         let plan_c = eval.correction_at_x(x).values;
-        for (i, slot) in slots.iter().enumerate() {
+        for (i, slot) in Axis::ALL.into_iter().zip(&slots) {
             let got = sen_values.get(*slot).unwrap();
             assert!(
                 (got - want.values[i]).abs() <= 1e-4,
@@ -76,16 +81,16 @@ fn ten_thousand_telegrams_each_answered_with_the_plans_correction() {
             );
             if k >= u64::from(cfg.ramp_in_cycles) {
                 assert!(
-                    (got - plan_c[i]).abs() <= 1e-4,
+                    (got - plan_c[i.index()]).abs() <= 1e-4,
                     "cycle {k} axis {i}: {got} vs plan {}",
-                    plan_c[i]
+                    plan_c[i.index()]
                 );
             }
             prev[i] = got;
         }
     }
     // The paper's corrections reach tens of mm in z against the nominal line.
-    assert!(prev[Axis::Z.index()] < -4.0);
+    assert!(prev[Axis::Z] < -4.0);
     let summary = server.interrupt();
     assert!(summary.contains(&format!("cycles {n} ")), "{summary}");
     assert!(summary.contains("rejected 0"), "{summary}");

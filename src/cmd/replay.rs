@@ -7,8 +7,6 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
 use clap::Args;
-use rsi_proto::protocol::EthernetConfig;
-use rsi_proto::session::RsiCore;
 use rsi_server::replay::{Percentiles, extract_session, replay_in_process};
 
 use super::serve::load_settings;
@@ -64,23 +62,7 @@ pub fn replay(args: ReplayArgs) -> anyhow::Result<()> {
     if let Some(p) = &args.ethernet_config {
         settings.ethernet_config = Some(p.clone());
     }
-    let plan = match &settings.plan {
-        Some(p) => plan::Plan::load(p)?,
-        None => plan::paper_plan(),
-    };
-    let ethernet = match &settings.ethernet_config {
-        Some(p) => EthernetConfig::load(p)?,
-        None => EthernetConfig::default_imfree(),
-    };
-    let engine = settings
-        .engine_config(&plan)
-        .map_err(|e| anyhow::anyhow!("envelope: {e}"))?;
-    let mut core = RsiCore::new(
-        ethernet,
-        plan::PlanEvaluator::new(&plan),
-        engine,
-        settings.protocol.clone(),
-    )?;
+    let mut core = settings.load_session()?.core;
     let t0 = Instant::now();
     let report = replay_in_process(&session, &mut core, args.tolerance);
     let elapsed = t0.elapsed();

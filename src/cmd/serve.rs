@@ -6,8 +6,6 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::Context;
 use clap::Args;
-use rsi_proto::protocol::EthernetConfig;
-use rsi_proto::session::RsiCore;
 use rsi_server::record::{WireRecorder, session_comment};
 use rsi_server::server::{Direction, Server, apply_realtime};
 use rsi_server::settings::ServeSettings;
@@ -72,59 +70,31 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<()> {
         settings.realtime.fifo_priority = 0;
         settings.realtime.lock_memory = false;
     }
-    let plan = match &settings.plan {
-        Some(p) => plan::Plan::load(p)?,
-        None => plan::paper_plan(),
-    };
-    let (ethernet, ethernet_sha) = match &settings.ethernet_config {
-        Some(p) => (
-            EthernetConfig::load(p)?,
-            plan::file::sha256_hex(
-                &std::fs::read(p).with_context(|| format!("cannot read {}", p.display()))?,
-            ),
-        ),
-        None => (
-            EthernetConfig::default_imfree(),
-            plan::file::sha256_hex(rsi_proto::protocol::DEFAULT_ETHERNET_CONFIG_XML.as_bytes()),
-        ),
-    };
-    let ethernet_name = ethernet.source_name().to_string();
-    let fallback_ip = ethernet.ip_addr();
-    let engine = settings
-        .engine_config(&plan)
-        .map_err(|e| anyhow::anyhow!("envelope: {e}"))?;
-    let options = settings.server_options().map_err(|e| anyhow::anyhow!(e))?;
-    let ethernet_for_swaps = ethernet.clone();
-    let core = RsiCore::new(
-        ethernet,
-        plan::PlanEvaluator::new(&plan),
-        engine.clone(),
-        settings.protocol.clone(),
-    )?;
-    let server = Server::bind(core, options.clone())?;
+    let session = settings.load_session()?;
+    let ethernet_name = session.ethernet.source_name().to_string();
+    let fallback_ip = session.ethernet.ip_addr();
+    let engine = session.core.engine().config().clone();
+    let options = settings.server_options();
+    let ethernet_for_swaps = session.ethernet.clone();
+    let policy = *session.core.policy();
+    let plan_sha256 = session.plan_sha256.clone();
+    let server = Server::bind(session.core, options.clone())?;
     let addr = server.local_addr().context("socket address")?;
-    if matches!(
-        options.controller,
-        rsi_server::server::ControllerFilter::Any
-    ) {
+    if matches!(policy.controller, rsi_proto::ControllerFilter::Any) {
         tracing::warn!(
             "answering any controller address (a session locks to the first one); set `controller` to restrict"
         );
     }
     tracing::info!(
-        plan = %plan.sha256(),
+        plan = %plan_sha256,
         mode = ?engine.mode,
         ramp_in_cycles = engine.ramp_in_cycles,
         "limits (total, per cycle): {}",
-        plan::Axis::ALL
+        engine
+            .limits
             .iter()
-            .filter(|a| engine.limits[a.index()].total > 0.0)
-            .map(|a| format!(
-                "{a} ±{:.3}/{:.3} {}",
-                engine.limits[a.index()].total,
-                engine.limits[a.index()].per_cycle,
-                a.unit()
-            ))
+            .filter(|(_, l)| l.total > 0.0)
+            .map(|(a, l)| format!("{a} ±{:.3}/{:.3} {}", l.total, l.per_cycle, a.unit()))
             .collect::<Vec<_>>()
             .join(", ")
     );
@@ -134,7 +104,7 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<()> {
                 path,
                 addr,
                 fallback_ip,
-                session_comment(&plan.sha256(), &ethernet_name, &ethernet_sha),
+                session_comment(&plan_sha256, &ethernet_name, &session.ethernet_sha256),
                 args.record_rotate_mb.map(|mb| mb.saturating_mul(1_000_000)),
                 concat!("fsw-rsi serve ", env!("CARGO_PKG_VERSION")),
             )

@@ -11,7 +11,7 @@ use std::time::Duration;
 use faults::{FaultConfig, Proxy, ProxyCounters};
 use rsi_proto::engine::EngineConfig;
 use rsi_proto::session::{CoreConfig, RsiCore};
-use rsi_server::server::{ControllerFilter, RealtimeOptions, Server, ServerOptions, ServerSummary};
+use rsi_server::server::{RealtimeOptions, Server, ServerOptions, ServerSummary};
 use sim_robot::controller::ControllerCounters;
 use sim_robot::sim::CycleRecord;
 use sim_robot::udp::{NetCounters, Pace, run_udp};
@@ -43,8 +43,6 @@ pub fn short_cell() -> SimConfig {
 pub fn server_options() -> ServerOptions {
     ServerOptions {
         listen: SocketAddr::from(([127, 0, 0, 1], 0)),
-        controller: ControllerFilter::Any,
-        session_timeout: Duration::from_millis(500),
         realtime: RealtimeOptions {
             fifo_priority: 0,
             lock_memory: false,
@@ -67,13 +65,23 @@ pub fn serve(plan: &plan::Plan, options: ServerOptions) -> Served {
 }
 
 pub fn serve_with(plan: &plan::Plan, options: ServerOptions, config: CoreConfig) -> Served {
+    serve_with_policy(plan, options, config, rsi_proto::PeerPolicy::default())
+}
+
+pub fn serve_with_policy(
+    plan: &plan::Plan,
+    options: ServerOptions,
+    config: CoreConfig,
+    policy: rsi_proto::PeerPolicy,
+) -> Served {
     let core = RsiCore::new(
         rsi_proto::protocol::EthernetConfig::default_imfree(),
         plan::PlanEvaluator::new(plan),
         EngineConfig::from_plan(plan),
         config,
     )
-    .unwrap();
+    .unwrap()
+    .with_policy(policy);
     let server = Server::bind(core, options).unwrap();
     let addr = server.local_addr().unwrap();
     let swaps = server.plan_swaps();
@@ -212,9 +220,9 @@ pub fn largest_applied_steps(records: &[CycleRecord]) -> [f64; 3] {
 pub fn assert_applied_steps_within_limits(records: &[CycleRecord], what: &str) {
     let cfg = EngineConfig::from_plan(&paper_plan());
     let limits = [
-        cfg.limits[plan::Axis::Y.index()].per_cycle,
-        cfg.limits[plan::Axis::Z.index()].per_cycle,
-        cfg.limits[plan::Axis::B.index()].per_cycle,
+        cfg.limits[plan::Axis::Y].per_cycle,
+        cfg.limits[plan::Axis::Z].per_cycle,
+        cfg.limits[plan::Axis::B].per_cycle,
     ];
     let steps = largest_applied_steps(records);
     for (i, name) in ["y", "z", "B"].iter().enumerate() {

@@ -8,9 +8,9 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use plan::{Plan, PlanOutcome};
-use rsi_proto::engine::{CorrectionMode, EngineConfig};
-use rsi_proto::session::{CoreConfig, RsiCore};
-use rsi_server::server::{ControllerFilter, RealtimeOptions, Server, ServerOptions, ServerSummary};
+use rsi_proto::CorrectionMode;
+use rsi_server::server::{RealtimeOptions, Server, ServerOptions, ServerSummary};
+use rsi_server::settings::ServeSettings;
 
 use sim_robot::udp::{NetCounters, Pace, run_udp};
 use sim_robot::{CycleRecord, RunSummary, SimConfig, Simulation};
@@ -28,7 +28,7 @@ pub enum ExperimentError {
     Model(#[from] deflection::ModelError),
     /// The server could not be set up.
     #[error("server: {0}")]
-    Core(#[from] rsi_proto::session::CoreError),
+    Core(#[from] rsi_server::settings::SessionError),
     /// The server failed.
     #[error("server: {0}")]
     Server(#[from] rsi_server::server::ServerError),
@@ -65,24 +65,20 @@ pub struct ClosedLoopRun {
 }
 
 /// Runs the server (in this process, on its own thread, on 127.0.0.1 with a free port) and the
-/// simulated cell against it over UDP until the weld ends or the controller breaks off.
+/// simulated cell against it over UDP until the weld ends or the controller breaks off. The
+/// session core is built from `settings` as `fsw-rsi serve` builds it
+/// ([`ServeSettings::session_core`]).
 pub fn run_closed_loop(
     plan: &Plan,
-    engine: EngineConfig,
+    settings: &ServeSettings,
     sim: SimConfig,
     pace: Pace,
     reply_timeout: Option<std::time::Duration>,
     progress: impl FnMut(u64, u64),
 ) -> Result<ClosedLoopRun, ExperimentError> {
-    let core = RsiCore::new(
-        sim.ethernet.clone(),
-        plan::PlanEvaluator::new(plan),
-        engine,
-        CoreConfig::default(),
-    )?;
+    let core = settings.session_core(plan, sim.ethernet.clone())?;
     let options = ServerOptions {
         listen: SocketAddr::from(([127, 0, 0, 1], 0)),
-        controller: ControllerFilter::Any,
         realtime: RealtimeOptions {
             fifo_priority: 0,
             lock_memory: false,
@@ -199,14 +195,11 @@ pub fn run_experiment(
     let (plan_c, plan_u) = paper_plans(&opts.sim)?;
     let mut sim = opts.sim.clone();
     sim.controller.mode = opts.mode;
-    let engine = |p: &Plan| {
-        let mut e = EngineConfig::from_plan(p);
-        e.mode = opts.mode;
-        e
-    };
+    let mut settings = ServeSettings::default();
+    settings.envelope.mode = opts.mode;
     let compensated = run_closed_loop(
         &plan_c.plan,
-        engine(&plan_c.plan),
+        &settings,
         sim.clone(),
         opts.pace,
         opts.reply_timeout,
@@ -214,7 +207,7 @@ pub fn run_experiment(
     )?;
     let uncompensated = run_closed_loop(
         &plan_u.plan,
-        engine(&plan_u.plan),
+        &settings,
         sim,
         opts.pace,
         opts.reply_timeout,

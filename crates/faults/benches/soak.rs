@@ -25,7 +25,7 @@ use faults::{FaultConfig, Proxy};
 use rsi_proto::engine::EngineConfig;
 use rsi_proto::protocol::EthernetConfig;
 use rsi_proto::session::{CoreConfig, RsiCore};
-use rsi_server::server::{ControllerFilter, RealtimeOptions, Server, ServerOptions};
+use rsi_server::server::{RealtimeOptions, Server, ServerOptions};
 use sim_robot::controller::{ControllerSettings, KukaController, ReportedState};
 
 fn env<T: std::str::FromStr>(name: &str, default: T) -> T {
@@ -63,7 +63,11 @@ fn main() {
         engine.clone(),
         CoreConfig::default(),
     )
-    .expect("the default config carries the paper plan");
+    .expect("the default config carries the paper plan")
+    .with_policy(rsi_proto::PeerPolicy {
+        session_timeout: Duration::from_secs(2),
+        ..Default::default()
+    });
     let state_file =
         std::env::temp_dir().join(format!("fsw-rsi-soak-{}.state", std::process::id()));
     let _ = std::fs::remove_file(&state_file);
@@ -71,8 +75,6 @@ fn main() {
         core,
         ServerOptions {
             listen: SocketAddr::from(([127, 0, 0, 1], 0)),
-            controller: ControllerFilter::Any,
-            session_timeout: Duration::from_secs(2),
             summary_interval: Duration::from_secs(3600),
             realtime: RealtimeOptions {
                 fifo_priority: 0,
@@ -172,7 +174,7 @@ fn main() {
         restarts_seen = controller.counters().restarts;
         for i in 0..6 {
             let step = (c[i] - prev[i]).abs();
-            let lim = engine.limits[i];
+            let lim = engine.limits[plan::Axis::ALL[i]];
             if !restarted {
                 max_step[i] = max_step[i].max(step);
                 if step > lim.per_cycle + 1e-9 {
@@ -240,14 +242,14 @@ fn main() {
     }
     let axes = ["x", "y", "z", "A", "B", "C"];
     for i in 0..6 {
-        if engine.limits[i].total > 0.0 {
+        if engine.limits[plan::Axis::ALL[i]].total > 0.0 {
             println!(
                 "axis {}: largest step on the controller {:.5} (limit {:.5}), largest |total| {:.4} (limit {:.4})",
                 axes[i],
                 max_step[i],
-                engine.limits[i].per_cycle,
+                engine.limits[plan::Axis::ALL[i]].per_cycle,
                 max_total[i],
-                engine.limits[i].total
+                engine.limits[plan::Axis::ALL[i]].total
             );
         }
     }

@@ -25,8 +25,12 @@
 
 use std::sync::OnceLock;
 
-use plan::{Plan, PlanEvaluator};
+use std::net::{IpAddr, Ipv4Addr, SocketAddr};
+
+use plan::{PerAxis, Plan, PlanEvaluator};
+use rsi_proto::Timestamp;
 use rsi_proto::engine::{CycleInput, Engine, EngineConfig};
+use rsi_proto::ipoc::{IpocTracker, IpocVerdict};
 use rsi_proto::protocol::roundtrip::{self, ParseEmitParse};
 use rsi_proto::protocol::{EthernetConfig, Root};
 use rsi_proto::session::{CoreConfig, Handled, RsiCore};
@@ -60,6 +64,8 @@ struct Fixture {
     /// A session after 300 good telegrams (ramped in), for cloning.
     warm: RsiCore,
     engine: EngineConfig,
+    /// What the controller may hold after the warm-up.
+    holds: ControllerHolds,
     /// The next good telegram after the warm-up.
     good_next: Vec<u8>,
 }
@@ -84,10 +90,12 @@ fn fixture() -> &'static Fixture {
         )
         .expect("the default config carries the paper plan's axes");
         let mut out = Vec::new();
+        let mut holds = ControllerHolds::new(12);
         let (mut ipoc, mut x) = (1_000_000u64, 1500.0f64);
         for _ in 0..300 {
             let t = good_telegram(ipoc, x, 0);
-            let _ = warm.handle(&t, &mut out);
+            // The warm-up is within the envelope (checked by the session tests).
+            let _ = feed(&mut warm, &mut holds, &engine, &t, &mut out);
             ipoc += 12;
             x -= 0.5;
         }
@@ -95,6 +103,7 @@ fn fixture() -> &'static Fixture {
             configs,
             warm,
             engine,
+            holds,
             good_next: good_telegram(ipoc, x, 0),
         }
     })
@@ -127,62 +136,151 @@ pub fn good_telegram(ipoc: u64, x: f64, delay: u64) -> Vec<u8> {
 /// per-cycle limit of `prev` (the previous answer's totals, or `None` at a session start).
 pub fn check_envelope(
     limits: &EngineConfig,
-    total: &[f64; 6],
-    prev: Option<&[f64; 6]>,
+    total: &PerAxis<f64>,
+    prev: Option<&PerAxis<f64>>,
 ) -> Result<(), String> {
-    for i in 0..6 {
-        let l = limits.limits[i];
-        let v = total[i];
+    for (axis, l) in limits.limits.iter() {
+        let v = total[axis];
         if !v.is_finite() {
-            return Err(format!("axis {i}: non-finite correction {v}"));
+            return Err(format!("axis {axis}: non-finite correction {v}"));
         }
         if v.abs() > l.total + 1e-9 {
             return Err(format!(
-                "axis {i}: correction {v} beyond the total limit {}",
+                "axis {axis}: correction {v} beyond the total limit {}",
                 l.total
             ));
         }
         if let Some(p) = prev
-            && (v - p[i]).abs() > l.per_cycle + 1e-9
+            && (v - p[axis]).abs() > l.per_cycle + 1e-9
         {
             return Err(format!(
-                "axis {i}: correction stepped {} -> {v}, beyond the per-cycle limit {}",
-                p[i], l.per_cycle
+                "axis {axis}: correction stepped {} -> {v}, beyond the per-cycle limit {}",
+                p[axis], l.per_cycle
             ));
         }
     }
     Ok(())
 }
 
-const ZERO: [f64; 6] = [0.0; 6];
+const ZERO: PerAxis<f64> = PerAxis::splat(0.0);
 
-/// Checks an answer against the values the controller may hold, as the engine has inferred
-/// them from the telegram's Delay count (the snapshot taken right after the answer): within
-/// the per-cycle limit of every one of them (HOLDON=1 configs, as the fixture's).
-#[allow(clippy::needless_range_loop)] // six axes indexed alike in several arrays
-fn check_against_held(
+/// What the controller may hold, derived from the telegrams fed to the session and the
+/// replies it gave, as the controller's `Delay` count defines it (independently of the
+/// engine's own bookkeeping): between answered telegram j and the next answered telegram k,
+/// `m` cycles apart in IPOC steps, D_k - D_j = m means reply j was applied, m + 1 that it was
+/// missed, anything else that it may have been either.
+#[derive(Debug, Clone)]
+struct ControllerHolds {
+    /// Values the controller may hold now (HOLDON=1: it keeps the last applied one).
+    possible: Vec<PerAxis<f64>>,
+    /// The last answered telegram: IPOC, Delay count, the total we sent.
+    last: Option<(u64, Option<u64>, PerAxis<f64>)>,
+    step: u64,
+}
+
+impl ControllerHolds {
+    fn new(step: u64) -> Self {
+        Self {
+            possible: vec![ZERO],
+            last: None,
+            step,
+        }
+    }
+
+    /// Telegram (ipoc, delay) arrives: what may the controller hold before our answer?
+    fn before_answer(&mut self, ipoc: u64, delay: Option<u64>) {
+        let Some((j_ipoc, j_delay, sent)) = self.last else {
+            return;
+        };
+        if ipoc == j_ipoc {
+            // A repeated telegram: the controller has not taken a decision on reply j yet.
+            return;
+        }
+        let m = (ipoc.saturating_sub(j_ipoc) / self.step.max(1)).saturating_sub(1);
+        match (delay, j_delay) {
+            (Some(d), Some(dj)) if d.checked_sub(dj) == Some(m) => self.possible = vec![sent],
+            (Some(d), Some(dj)) if d.checked_sub(dj) == Some(m + 1) => {}
+            (Some(_), Some(_)) => self.possible.push(sent),
+            // No count: the engine takes the controller to hold our last answer.
+            _ => self.possible = vec![sent],
+        }
+    }
+
+    /// Our answer `total` to telegram (ipoc, delay) was sent.
+    fn answered(&mut self, ipoc: u64, delay: Option<u64>, total: PerAxis<f64>) {
+        self.last = Some((ipoc, delay, total));
+    }
+
+    /// A new session: the controller's correction restarted at zero.
+    fn restart(&mut self) {
+        self.possible = vec![ZERO];
+        self.last = None;
+    }
+
+    fn check(&self, limits: &EngineConfig, total: &PerAxis<f64>) -> Result<(), String> {
+        check_envelope(limits, total, None)?;
+        for held in &self.possible {
+            for (axis, l) in limits.limits.iter() {
+                let step = (total[axis] - held[axis]).abs();
+                if step > l.per_cycle + 1e-9 {
+                    return Err(format!(
+                        "axis {axis}: correction {} is {step} from {}, a value the controller may hold, beyond the per-cycle limit {}",
+                        total[axis], held[axis], l.per_cycle
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The IPOC and Delay count of a `<Rob>` datagram as the default layout reads it (the Delay
+/// count only when it is a non-negative integer, as the controller writes it).
+fn ipoc_and_delay(bytes: &[u8]) -> (Option<u64>, Option<u64>) {
+    let config = EthernetConfig::default_imfree();
+    let layout = config.send_layout();
+    let mut v = layout.new_values();
+    match layout.parse(bytes, Root::Rob, &mut v) {
+        Ok(t) => {
+            let delay = layout
+                .slot("Delay.D")
+                .and_then(|s| v.get(s))
+                .filter(|d| *d >= 0.0 && *d <= 1e15 && d.fract() == 0.0)
+                .map(|d| d as u64);
+            (Some(t.ipoc), delay)
+        }
+        Err(_) => (rsi_proto::session::find_ipoc(bytes), None),
+    }
+}
+
+/// Feeds one datagram to the session and checks a reply against what the controller may
+/// hold; returns what happened.
+fn feed(
+    core: &mut RsiCore,
+    holds: &mut ControllerHolds,
     limits: &EngineConfig,
-    total: &[f64; 6],
-    snapshot: Option<rsi_proto::engine::SessionSnapshot>,
-) -> Result<(), String> {
-    check_envelope(limits, total, None)?;
-    let Some(s) = snapshot else {
-        return Err("an answered telegram left no session state".into());
-    };
-    for i in 0..6 {
-        let l = limits.limits[i];
-        let far = (total[i] - s.held_lo[i])
-            .abs()
-            .max((total[i] - s.held_hi[i]).abs());
-        if far > l.per_cycle + 1e-9 {
-            return Err(format!(
-                "axis {i}: correction {} is {far} from a value the controller may hold ({}..{}), beyond the per-cycle limit {}",
-                total[i], s.held_lo[i], s.held_hi[i], l.per_cycle
-            ));
+    bytes: &[u8],
+    out: &mut Vec<u8>,
+) -> Result<Handled, String> {
+    let handled = core.handle(Timestamp::ZERO, PEER, bytes, out);
+    if let Handled::Reply { ipoc, output, .. } = handled {
+        let (_, delay) = ipoc_and_delay(bytes);
+        if output.flags.new_session {
+            holds.restart();
+        } else {
+            holds.before_answer(ipoc, delay);
+        }
+        holds.check(limits, &output.total)?;
+        holds.answered(ipoc, delay, output.total);
+        if out.is_empty() {
+            return Err("a reply was reported but nothing was written".into());
         }
     }
-    Ok(())
+    Ok(handled)
 }
+
+/// The controller's address in the session properties.
+pub const PEER: SocketAddr = SocketAddr::new(IpAddr::V4(Ipv4Addr::new(192, 168, 1, 10)), 49001);
 
 /// The `<Rob>` property (see the module documentation).
 pub fn rob_datagram(bytes: &[u8]) -> Result<(), String> {
@@ -207,42 +305,24 @@ pub fn rob_datagram(bytes: &[u8]) -> Result<(), String> {
         }
     }
 
-    // The session: a ramped-in core, the datagram, then the next good telegram.
+    // The session: a ramped-in core, the datagram, then the next good telegram; every reply
+    // within the per-cycle limit of every value the controller may hold after the Delay
+    // counts fed in (a count that grew says our last reply was not applied: the controller
+    // then holds an older value); one that starts a new session starts from zero.
     let mut core = f.warm.clone();
     let mut reference = f.warm.clone();
-    if core.snapshot().is_none() {
-        return Err("the warm session has no state".into());
-    }
+    let mut holds = f.holds.clone();
     let mut out = Vec::new();
-    let handled = core.handle(bytes, &mut out);
-    let mut answered = false;
-    if let Handled::Reply { output, .. } = handled {
-        answered = true;
-        // A reply stays within the per-cycle limit of every value the controller may hold
-        // (a Delay count that grew says our last reply was not applied: the controller then
-        // holds an older value); one that starts a new session starts from zero.
-        if output.flags.new_session {
-            check_envelope(&f.engine, &output.total, Some(&ZERO))
-        } else {
-            check_against_held(&f.engine, &output.total, core.snapshot())
-        }
+    let handled = feed(&mut core, &mut holds, &f.engine, bytes, &mut out)
         .map_err(|e| format!("hostile reply: {e}"))?;
-        if out.is_empty() {
-            return Err("a reply was reported but nothing was written".into());
-        }
-    }
+    let answered = matches!(handled, Handled::Reply { .. });
     let good = &f.good_next;
-    let after = core.handle(good, &mut out);
+    let after = feed(&mut core, &mut holds, &f.engine, good, &mut out)
+        .map_err(|e| format!("reply after the hostile datagram: {e}"))?;
     let mut ref_out = Vec::new();
-    let want = reference.handle(good, &mut ref_out);
+    let want = reference.handle(Timestamp::ZERO, PEER, good, &mut ref_out);
     match after {
-        Handled::Reply { output, .. } => {
-            if output.flags.new_session {
-                check_envelope(&f.engine, &output.total, Some(&ZERO))
-            } else {
-                check_against_held(&f.engine, &output.total, core.snapshot())
-            }
-            .map_err(|e| format!("reply after the hostile datagram: {e}"))?;
+        Handled::Reply { .. } => {
             if !answered && want != after {
                 return Err(format!(
                     "a datagram that was not answered ({handled:?}) changed the session: {after:?} instead of {want:?}"
@@ -335,13 +415,17 @@ pub fn plan_file(bytes: &[u8]) -> Result<(), String> {
     let config = EngineConfig::from_plan(&plan);
     if config.validate().is_ok() {
         let mut engine = Engine::new(eval, config.clone());
-        let mut prev: Option<[f64; 6]> = None;
+        let mut ipoc = IpocTracker::new(config.restart_gap_cycles);
+        let mut prev: Option<PerAxis<f64>> = None;
         for k in 0..20u64 {
-            let out = engine.step(&CycleInput {
-                ipoc: 100 + k,
+            let IpocVerdict::Answer(continuity) = ipoc.observe(100 + k) else {
+                return Err("consecutive IPOCs were not answered".into());
+            };
+            let input = CycleInput {
                 position: Some(plan.parametrisation.x_from_u(k as f64 / 20.0)),
-                applied: None,
-            });
+                ..CycleInput::default()
+            };
+            let out = engine.step(&input, continuity);
             check_envelope(&config, &out.total, prev.as_ref())
                 .map_err(|e| format!("engine on a loaded plan: {e}"))?;
             prev = Some(out.total);

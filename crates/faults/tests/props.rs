@@ -7,59 +7,14 @@
 //!
 //! 256 cases per property by default; `PROPTEST_CASES=N` for a longer run.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-
 use proptest::prelude::*;
 
-struct Counting;
-
-thread_local! {
-    static LIVE: Cell<isize> = const { Cell::new(0) };
-    static PEAK: Cell<isize> = const { Cell::new(0) };
-}
-
-fn note(delta: isize) {
-    let _ = LIVE.try_with(|l| {
-        let v = l.get() + delta;
-        l.set(v);
-        let _ = PEAK.try_with(|p| {
-            if v > p.get() {
-                p.set(v);
-            }
-        });
-    });
-}
-
-// SAFETY: defers to the system allocator; only counts.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        note(layout.size() as isize);
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        note(-(layout.size() as isize));
-        // SAFETY: same contract as the caller's.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        note(new_size as isize - layout.size() as isize);
-        // SAFETY: same contract as the caller's.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
 #[global_allocator]
-static ALLOC: Counting = Counting;
+static ALLOC: test_alloc::CountingAllocator = test_alloc::CountingAllocator;
 
 /// Runs a property, returning its result and the peak of heap bytes it held live.
 fn measured(f: fn(&[u8]) -> Result<(), String>, bytes: &[u8]) -> (Result<(), String>, isize) {
-    let start = LIVE.with(Cell::get);
-    PEAK.with(|p| p.set(start));
-    let r = f(bytes);
-    let peak = PEAK.with(Cell::get) - start;
-    (r, peak)
+    test_alloc::peak_bytes_in(|| f(bytes))
 }
 
 fn check(f: fn(&[u8]) -> Result<(), String>, bytes: &[u8]) -> Result<(), TestCaseError> {
@@ -297,17 +252,18 @@ fn seeds_pass_and_round_trip() {
 fn envelope_check_catches_a_jump() {
     let plan = faults::props::paper_plan();
     let cfg = rsi_proto::engine::EngineConfig::from_plan(&plan);
-    let mut total = [0.0; 6];
-    total[2] = -1.0;
-    assert!(faults::props::check_envelope(&cfg, &total, Some(&[0.0; 6])).is_err());
-    total[2] = -0.05;
-    assert!(faults::props::check_envelope(&cfg, &total, Some(&[0.0; 6])).is_ok());
-    total[2] = f64::NAN;
+    let zero = plan::PerAxis::splat(0.0);
+    let mut total = zero;
+    total[plan::Axis::Z] = -1.0;
+    assert!(faults::props::check_envelope(&cfg, &total, Some(&zero)).is_err());
+    total[plan::Axis::Z] = -0.05;
+    assert!(faults::props::check_envelope(&cfg, &total, Some(&zero)).is_ok());
+    total[plan::Axis::Z] = f64::NAN;
     assert!(faults::props::check_envelope(&cfg, &total, None).is_err());
 }
 
 /// Found by the `ethernet_config` fuzz target (30 s): `expand` in
-/// crates/rsi-server/src/protocol/layout.rs sliced a TAG at byte 4 (`tag[..4]`, and at byte 9
+/// crates/rsi-proto/src/protocol/layout.rs sliced a TAG at byte 4 (`tag[..4]`, and at byte 9
 /// for `DEF_Tech.`), which panicked inside a multi-byte character: `fsw-rsi serve
 /// --ethernet-config` with `TAG="aéé"` panicked instead of naming the element. Fixed with
 /// `tag.get(..4)` / `tag.get(..9)`.

@@ -11,6 +11,7 @@ pub mod deflect;
 pub mod eval;
 pub mod file;
 pub mod format;
+pub mod per_axis;
 pub mod poses;
 
 pub use axis::Axis;
@@ -19,4 +20,5 @@ pub use build::{
 };
 pub use eval::{Correction, PlanEvaluator};
 pub use format::{OrderChoice, Plan, PlanFileError};
+pub use per_axis::PerAxis;
 pub use poses::{PosePath, PosesError};

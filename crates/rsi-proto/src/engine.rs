@@ -1,9 +1,10 @@
 //! The correction engine: from the robot's reported position to the correction sent back, one
-//! controller cycle at a time, inside a safety envelope. Sans-IO: no sockets, no clocks; the
-//! controller's IPOC is the only time base (durations are counted in controller cycles).
+//! controller cycle at a time, inside a safety envelope. Sans-IO: no sockets, no clocks;
+//! durations are counted in controller cycles. How a telegram's IPOC relates to the session
+//! (continues, duplicate, restart) is decided by [`crate::ipoc::IpocTracker`] and handed in.
 //!
-//! Values are Cartesian corrections in the robot **base** frame, indexed x, y, z (mm), A, B, C
-//! (degrees), as [`plan::Axis::index`].
+//! Values are Cartesian corrections in the robot **base** frame, x, y, z (mm), A, B, C
+//! (degrees), as [`PerAxis`].
 //!
 //! The envelope, checked on every cycle whatever the input:
 //! - every axis's total correction stays within `±limits[axis].total`;
@@ -12,20 +13,19 @@
 //!   `ramp_out_cycles`;
 //! - a position outside the plan's range is clamped to the plan's end (flagged); a missing or
 //!   non-finite position holds the last good target (flagged);
-//! - an IPOC that goes backwards or jumps forward by more than `restart_gap_cycles` steps is a
-//!   controller restart: a new session, from zero (the controller's own correction restarts at
-//!   zero with RSI_ON). [`crate::session::RsiCore`] asks for a second telegram to confirm it and
-//!   does not answer an IPOC a little older than the session's (a reordered datagram): see
-//!   [`Engine::check_ipoc`];
-//! - with reply feedback ([`Engine::step_with_delay`]: the controller's `Delay` count of late
-//!   replies, absolute mode) the per-cycle limit holds against the value the controller is
-//!   actually holding, also when some of our replies were lost: the engine keeps the range of
-//!   values the controller may hold and answers within `per_cycle` of all of them;
-//! - a session that ended (timeout) or a saved [`SessionSnapshot`] (server restart) is resumed
+//! - a controller restart ([`Continuity::Restart`]) is a new session, from zero (the
+//!   controller's own correction restarts at zero with RSI_ON);
+//! - with reply feedback (the controller's `Delay` count of late replies, absolute mode) the
+//!   per-cycle limit holds against the value the controller is actually holding, also when
+//!   some of our replies were lost: the engine keeps the range of values the controller may
+//!   hold and answers within `per_cycle` of all of them;
+//! - a session that ended (timeout) or a saved [`EngineSnapshot`] (server restart) is resumed
 //!   when the next telegram continues its IPOC and its `Delay` count: the correction ramps from
 //!   the value the controller holds to the plan's, instead of jumping to zero.
 
-use plan::PlanEvaluator;
+use plan::{Axis, PerAxis, PlanEvaluator};
+
+use crate::ipoc::Continuity;
 
 /// How the controller applies the values we send (the RSI POSCORR object's mode).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
@@ -40,7 +40,7 @@ pub enum CorrectionMode {
 }
 
 /// Limits of one axis (mm or degrees).
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct AxisLimit {
     /// Largest |total correction|, mm or degrees (0 = the axis is never corrected).
     pub total: f64,
@@ -53,8 +53,8 @@ pub struct AxisLimit {
 pub struct EngineConfig {
     /// Absolute or relative corrections.
     pub mode: CorrectionMode,
-    /// Limits per axis, indexed x, y, z, A, B, C.
-    pub limits: [AxisLimit; 6],
+    /// Limits per axis.
+    pub limits: PerAxis<AxisLimit>,
     /// Cycles over which a new session's correction rises from zero to the plan's.
     pub ramp_in_cycles: u32,
     /// Cycles over which a stop brings the correction back to zero.
@@ -78,38 +78,113 @@ pub const DEFAULT_RAMP_OUT_CYCLES: u32 = 250;
 /// Default restart gap, learned IPOC steps.
 pub const DEFAULT_RESTART_GAP_CYCLES: u64 = 100;
 
-impl EngineConfig {
-    /// Limits derived from a plan: each planned axis may reach its largest correction plus
-    /// [`DEFAULT_MARGIN_MM`] or [`DEFAULT_MARGIN_DEG`]; unplanned axes are held at zero.
-    pub fn from_plan(plan: &plan::Plan) -> Self {
-        let mut limits = [AxisLimit {
-            total: 0.0,
-            per_cycle: 0.0,
-        }; 6];
-        for (axis, a) in &plan.axes {
+/// Per-axis override of the envelope (mm or degrees).
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AxisOverride {
+    /// Largest |total correction|.
+    pub total: Option<f64>,
+    /// Largest change per cycle.
+    pub per_cycle: Option<f64>,
+}
+
+/// The envelope's policy, independent of a plan (the `[envelope]` table of the server's
+/// settings): turned into an [`EngineConfig`] for a plan by [`Envelope::engine_config`], the
+/// one place where limits are derived from a plan.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Envelope {
+    /// `absolute` or `relative`.
+    pub mode: CorrectionMode,
+    /// Cycles of ramp-in at session start.
+    pub ramp_in_cycles: u32,
+    /// Cycles of ramp-out on stop.
+    pub ramp_out_cycles: u32,
+    /// A forward IPOC jump of more than this many steps is a controller restart.
+    pub restart_gap_cycles: u64,
+    /// Added to the plan's largest correction of a length axis for its total limit, mm.
+    pub margin_mm: f64,
+    /// Added to the plan's largest correction of an angle axis for its total limit, degrees.
+    pub margin_deg: f64,
+    /// Per-cycle limit of a length axis, mm.
+    pub per_cycle_mm: f64,
+    /// Per-cycle limit of an angle axis, degrees.
+    pub per_cycle_deg: f64,
+    /// Overrides per axis: `[envelope.limits.z]`.
+    pub limits: std::collections::BTreeMap<Axis, AxisOverride>,
+}
+
+impl Default for Envelope {
+    fn default() -> Self {
+        Self {
+            mode: CorrectionMode::Absolute,
+            ramp_in_cycles: DEFAULT_RAMP_IN_CYCLES,
+            ramp_out_cycles: DEFAULT_RAMP_OUT_CYCLES,
+            restart_gap_cycles: DEFAULT_RESTART_GAP_CYCLES,
+            margin_mm: DEFAULT_MARGIN_MM,
+            margin_deg: DEFAULT_MARGIN_DEG,
+            per_cycle_mm: DEFAULT_PER_CYCLE_MM,
+            per_cycle_deg: DEFAULT_PER_CYCLE_DEG,
+            limits: Default::default(),
+        }
+    }
+}
+
+impl Envelope {
+    /// The engine settings for a plan: each planned axis may reach its largest correction
+    /// plus the margin, at the per-cycle rate of its unit; unplanned axes are held at zero;
+    /// then the per-axis overrides. Checked with [`EngineConfig::validate`].
+    pub fn engine_config(&self, plan: &plan::Plan) -> Result<EngineConfig, String> {
+        let mut limits = PerAxis::splat(AxisLimit::default());
+        for (&axis, a) in &plan.axes {
             let (margin, per_cycle) = if axis.is_angle() {
-                (DEFAULT_MARGIN_DEG, DEFAULT_PER_CYCLE_DEG)
+                (self.margin_deg, self.per_cycle_deg)
             } else {
-                (DEFAULT_MARGIN_MM, DEFAULT_PER_CYCLE_MM)
+                (self.margin_mm, self.per_cycle_mm)
             };
-            limits[axis.index()] = AxisLimit {
+            limits[axis] = AxisLimit {
                 total: a.correction.max_abs() + margin,
                 per_cycle,
             };
         }
-        Self {
-            mode: CorrectionMode::Absolute,
-            limits,
-            ramp_in_cycles: DEFAULT_RAMP_IN_CYCLES,
-            ramp_out_cycles: DEFAULT_RAMP_OUT_CYCLES,
-            restart_gap_cycles: DEFAULT_RESTART_GAP_CYCLES,
+        for (&axis, o) in &self.limits {
+            if let Some(t) = o.total {
+                limits[axis].total = t;
+            }
+            if let Some(p) = o.per_cycle {
+                limits[axis].per_cycle = p;
+            }
         }
+        let cfg = EngineConfig {
+            mode: self.mode,
+            limits,
+            ramp_in_cycles: self.ramp_in_cycles,
+            ramp_out_cycles: self.ramp_out_cycles,
+            restart_gap_cycles: self.restart_gap_cycles,
+        };
+        cfg.validate().map(|()| cfg)
+    }
+}
+
+impl EngineConfig {
+    /// Limits derived from a plan with the default [`Envelope`]: each planned axis may reach
+    /// its largest correction plus [`DEFAULT_MARGIN_MM`] or [`DEFAULT_MARGIN_DEG`]; unplanned
+    /// axes are held at zero.
+    pub fn from_plan(plan: &plan::Plan) -> Self {
+        let e = Envelope::default();
+        e.engine_config(plan).unwrap_or_else(|_| Self {
+            // A plan whose correction range is not finite: nothing is corrected.
+            mode: e.mode,
+            limits: PerAxis::splat(AxisLimit::default()),
+            ramp_in_cycles: e.ramp_in_cycles,
+            ramp_out_cycles: e.ramp_out_cycles,
+            restart_gap_cycles: e.restart_gap_cycles,
+        })
     }
 
     /// Checks the settings: limits finite and non-negative.
     pub fn validate(&self) -> Result<(), String> {
-        for (i, l) in self.limits.iter().enumerate() {
-            let axis = plan::Axis::ALL[i];
+        for (axis, l) in self.limits.iter() {
             if !(l.total.is_finite() && l.total >= 0.0) {
                 return Err(format!(
                     "limits.{axis}.total must be a finite number >= 0, got {}",
@@ -133,14 +208,15 @@ impl EngineConfig {
 /// What the engine sees of one telegram.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct CycleInput {
-    /// The telegram's IPOC.
-    pub ipoc: u64,
     /// The reported position on the plan's parameter axis (RIst.X by default), mm, base frame;
     /// `None` when the telegram did not carry it.
     pub position: Option<f64>,
     /// In relative mode, the total correction the controller reports as applied, if the
     /// telegram carries it (mm, degrees).
-    pub applied: Option<[f64; 6]>,
+    pub applied: Option<PerAxis<f64>>,
+    /// The controller's count of late or missing replies (`Delay` D), if the telegram
+    /// carries it.
+    pub delay: Option<u64>,
 }
 
 /// What happened in a cycle (several may hold at once).
@@ -176,9 +252,9 @@ pub struct CycleFlags {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CycleOutput {
     /// The values to write: totals in absolute mode, increments in relative mode (mm, degrees).
-    pub values: [f64; 6],
+    pub values: PerAxis<f64>,
     /// The total correction after this cycle (equal to `values` in absolute mode).
-    pub total: [f64; 6],
+    pub total: PerAxis<f64>,
     /// What happened.
     pub flags: CycleFlags,
 }
@@ -216,40 +292,28 @@ pub struct EngineCounters {
     pub feedback_unknown: u64,
 }
 
-/// How a telegram's IPOC relates to the running session (see [`Engine::check_ipoc`]).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum IpocCheck {
-    /// No session is running: the telegram starts (or resumes) one.
-    NoSession,
-    /// The same IPOC as the last telegram.
-    Duplicate,
-    /// Ahead of the last telegram by at most `restart_gap_cycles` steps.
-    Continues,
-    /// Behind the last telegram by at most `restart_gap_cycles` steps: a reordered or late
-    /// datagram of this session.
-    Stale,
-    /// Further behind or ahead: a controller restart, or a stray datagram.
-    Discontinuity,
-}
-
-/// The state a session can be resumed from: what the server must remember across a restart
-/// (see `ServerOptions::state_file`). Totals in mm / degrees, base frame, x, y, z, A, B, C.
+/// The correction state a session can be resumed from (with the IPOC clock, what a server
+/// must remember across a restart: see [`crate::state`]). mm / degrees, base frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct SessionSnapshot {
-    /// IPOC of the last telegram answered.
-    pub last_ipoc: u64,
-    /// The learned IPOC step (0: not learned yet).
-    pub ipoc_step: u64,
-    /// The controller's `Delay` count in that telegram, if it carried one.
+pub struct EngineSnapshot {
+    /// The controller's `Delay` count in the last telegram answered, if it carried one.
     pub last_delay: Option<u64>,
     /// The total correction of the last reply (absolute mode: the values sent).
-    pub last_sent: [f64; 6],
+    pub last_sent: PerAxis<f64>,
     /// Lowest value the controller may have been holding before that reply.
-    pub held_lo: [f64; 6],
+    pub held_lo: PerAxis<f64>,
     /// Highest value the controller may have been holding before that reply.
-    pub held_hi: [f64; 6],
+    pub held_hi: PerAxis<f64>,
     /// Relative mode: the sum of the increments sent in the session.
-    pub sent_sum: [f64; 6],
+    pub sent_sum: PerAxis<f64>,
+}
+
+impl EngineSnapshot {
+    fn is_finite(&self) -> bool {
+        [self.last_sent, self.held_lo, self.held_hi, self.sent_sum]
+            .iter()
+            .all(PerAxis::is_finite)
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -258,10 +322,12 @@ enum Phase {
     Idle,
     /// Answering; `cycle` counts from 0 at session start; the ramp-in goes from `from` (zero
     /// for a new session, the held correction for a resumed one) to the plan.
-    Running { cycle: u64, from: [f64; 6] },
+    Running { cycle: u64, from: PerAxis<f64> },
     /// Ramping out from `from`, `cycle` cycles done.
-    Stopping { cycle: u64, from: [f64; 6] },
+    Stopping { cycle: u64, from: PerAxis<f64> },
 }
+
+const ZERO: PerAxis<f64> = PerAxis::splat(0.0);
 
 /// The correction engine. See the module documentation for the envelope.
 #[derive(Debug, Clone)]
@@ -270,33 +336,31 @@ pub struct Engine {
     plan: PlanEvaluator,
     phase: Phase,
     stop_requested: bool,
-    last_ipoc: u64,
-    ipoc_step: Option<u64>,
     /// Last good target (before ramp and limits), mm/degrees.
-    target: [f64; 6],
+    target: PerAxis<f64>,
     /// Total correction after the last answered cycle.
-    total: [f64; 6],
+    total: PerAxis<f64>,
     /// Sum of the increments sent in relative mode this session.
-    sent_sum: [f64; 6],
+    sent_sum: PerAxis<f64>,
     last_output: Option<CycleOutput>,
     counters: EngineCounters,
     /// Whether the controller keeps the last value of each axis on a missing reply (HOLDON=1).
-    holds: [bool; 6],
+    holds: PerAxis<bool>,
     /// Reply feedback: the range of values the controller may hold before our last reply.
-    held_lo: [f64; 6],
-    held_hi: [f64; 6],
+    held_lo: PerAxis<f64>,
+    held_hi: PerAxis<f64>,
     /// The `Delay` count of the last telegram answered (feedback on only when known).
     last_delay: Option<u64>,
     /// Whether a reply has been sent in this session (the feedback concerns it).
     replied: bool,
-    /// What the next telegram may resume.
-    resume: Option<SessionSnapshot>,
+    /// What the next session may resume.
+    resume: Option<EngineSnapshot>,
     /// A plan to use from the next session start.
     pending: Option<(PlanEvaluator, EngineConfig)>,
 }
 
 fn sanitize(config: &mut EngineConfig) {
-    for l in &mut config.limits {
+    for (_, l) in config.limits.iter_mut() {
         if !(l.total.is_finite() && l.total >= 0.0) {
             l.total = 0.0;
         }
@@ -317,16 +381,14 @@ impl Engine {
             plan,
             phase: Phase::Idle,
             stop_requested: false,
-            last_ipoc: 0,
-            ipoc_step: None,
-            target: [0.0; 6],
-            total: [0.0; 6],
-            sent_sum: [0.0; 6],
+            target: ZERO,
+            total: ZERO,
+            sent_sum: ZERO,
             last_output: None,
             counters: EngineCounters::default(),
-            holds: [true; 6],
-            held_lo: [0.0; 6],
-            held_hi: [0.0; 6],
+            holds: PerAxis::splat(true),
+            held_lo: ZERO,
+            held_hi: ZERO,
             last_delay: None,
             replied: false,
             resume: None,
@@ -336,7 +398,7 @@ impl Engine {
 
     /// Tells the engine which axes the controller holds on a missing reply (`HOLDON=1` of the
     /// correction's RECEIVE element; the default) and which it sets to zero (`HOLDON=0`).
-    pub fn set_controller_holds(&mut self, holds: [bool; 6]) {
+    pub fn set_controller_holds(&mut self, holds: PerAxis<bool>) {
         self.holds = holds;
     }
 
@@ -352,15 +414,13 @@ impl Engine {
         self.pending.is_some()
     }
 
-    /// The state to resume the running session from (`None` when no session runs or it has
-    /// not answered yet).
-    pub fn snapshot(&self) -> Option<SessionSnapshot> {
+    /// The correction state to resume the running session from (`None` when no session runs
+    /// or it has not answered yet).
+    pub fn snapshot(&self) -> Option<EngineSnapshot> {
         if matches!(self.phase, Phase::Idle) || !self.replied {
             return None;
         }
-        Some(SessionSnapshot {
-            last_ipoc: self.last_ipoc,
-            ipoc_step: self.ipoc_step.unwrap_or(0),
+        Some(EngineSnapshot {
             last_delay: self.last_delay,
             last_sent: self.total,
             held_lo: self.held_lo,
@@ -369,59 +429,14 @@ impl Engine {
         })
     }
 
-    /// Offers a saved session to the next telegram (after a server restart). It is resumed
-    /// only if no session runs and that telegram continues it: an IPOC ahead by at most
-    /// `restart_gap_cycles` steps and a `Delay` count that accounts for the cycles in between.
-    /// Non-finite values in the snapshot make it ignored.
-    pub fn offer_resume(&mut self, snapshot: SessionSnapshot) {
-        let finite = [
-            snapshot.last_sent,
-            snapshot.held_lo,
-            snapshot.held_hi,
-            snapshot.sent_sum,
-        ]
-        .iter()
-        .all(|a| a.iter().all(|v| v.is_finite()));
-        if matches!(self.phase, Phase::Idle) && finite {
+    /// Offers a saved session to the next session start (after a server restart). It is
+    /// resumed only if no session runs and that telegram continues it: an IPOC that continues
+    /// its clock ([`Continuity::Start`]) and a `Delay` count that accounts for the cycles in
+    /// between. Non-finite values in the snapshot make it ignored.
+    pub fn offer_resume(&mut self, snapshot: EngineSnapshot) {
+        if matches!(self.phase, Phase::Idle) && snapshot.is_finite() {
             self.resume = Some(snapshot);
         }
-    }
-
-    /// How `ipoc` relates to the running session; the engine's state is not changed.
-    pub fn check_ipoc(&self, ipoc: u64) -> IpocCheck {
-        if matches!(self.phase, Phase::Idle) {
-            return IpocCheck::NoSession;
-        }
-        if ipoc == self.last_ipoc {
-            return IpocCheck::Duplicate;
-        }
-        let Some(step) = self.ipoc_step else {
-            // One telegram seen: forward is the normal case, backwards cannot be judged.
-            return if ipoc > self.last_ipoc {
-                IpocCheck::Continues
-            } else {
-                IpocCheck::Discontinuity
-            };
-        };
-        let window = self.config.restart_gap_cycles.saturating_mul(step.max(1));
-        if ipoc > self.last_ipoc {
-            if ipoc - self.last_ipoc <= window {
-                IpocCheck::Continues
-            } else {
-                IpocCheck::Discontinuity
-            }
-        } else if self.last_ipoc - ipoc <= window {
-            IpocCheck::Stale
-        } else {
-            IpocCheck::Discontinuity
-        }
-    }
-
-    /// The largest IPOC distance still within a session (`restart_gap_cycles` learned steps),
-    /// `None` before the step is learned.
-    pub fn ipoc_window(&self) -> Option<u64> {
-        self.ipoc_step
-            .map(|s| self.config.restart_gap_cycles.saturating_mul(s.max(1)))
     }
 
     /// The settings in force.
@@ -432,11 +447,6 @@ impl Engine {
     /// The counters so far.
     pub fn counters(&self) -> &EngineCounters {
         &self.counters
-    }
-
-    /// The IPOC step learned in this session, if two telegrams have been seen.
-    pub fn ipoc_step(&self) -> Option<u64> {
-        self.ipoc_step
     }
 
     /// Whether a session is running (or ramping out).
@@ -465,17 +475,15 @@ impl Engine {
         }
     }
 
-    /// Ends the session without a ramp (the controller has gone away): the next telegram starts
-    /// a new session from zero.
-    /// The session is remembered: if the next telegram continues it (see
-    /// [`Engine::offer_resume`]) it resumes from the value the controller holds.
+    /// Ends the session without a ramp (the controller has gone away). The session is
+    /// remembered: if the next session continues it (see [`Engine::offer_resume`]) it resumes
+    /// from the value the controller holds.
     pub fn end_session(&mut self) {
         self.resume = self.snapshot();
         self.phase = Phase::Idle;
-        self.ipoc_step = None;
     }
 
-    fn start_session(&mut self, ipoc: u64, restart: bool, flags: &mut CycleFlags) {
+    fn start_session(&mut self, restart: bool, flags: &mut CycleFlags) {
         flags.new_session = true;
         flags.restart = restart;
         self.counters.sessions += 1;
@@ -489,68 +497,57 @@ impl Engine {
             self.counters.plan_swaps += 1;
         }
         self.resume = None;
-        self.ipoc_step = None;
-        self.last_ipoc = ipoc;
-        self.total = [0.0; 6];
-        self.sent_sum = [0.0; 6];
-        self.held_lo = [0.0; 6];
-        self.held_hi = [0.0; 6];
+        self.total = ZERO;
+        self.sent_sum = ZERO;
+        self.held_lo = ZERO;
+        self.held_hi = ZERO;
         self.last_delay = None;
         self.replied = false;
-        self.target = self.plan.correction_at_u(0.0).values;
+        self.target = PerAxis::from(self.plan.correction_at_u(0.0).values);
         self.phase = if self.stop_requested {
             Phase::Stopping {
                 cycle: u64::from(self.config.ramp_out_cycles),
-                from: [0.0; 6],
+                from: ZERO,
             }
         } else {
             Phase::Running {
                 cycle: 0,
-                from: [0.0; 6],
+                from: ZERO,
             }
         };
     }
 
-    /// Whether telegram (`ipoc`, `delay`) continues a saved session: IPOC ahead by at most
-    /// the restart gap, and a `Delay` count grown by the cycles in between (or one more, if
-    /// our last reply was missed too). Without a `Delay` count nothing is resumed: a
-    /// controller that switched RSI off and on again would look the same.
-    fn continues(&self, snap: &SessionSnapshot, ipoc: u64, delay: Option<u64>) -> bool {
-        if snap.ipoc_step == 0 || ipoc <= snap.last_ipoc {
-            return false;
-        }
-        let steps = (ipoc - snap.last_ipoc) / snap.ipoc_step;
-        if steps == 0 || steps > self.config.restart_gap_cycles {
-            return false;
-        }
+    /// Whether a telegram `steps` learned IPOC steps after the saved session's last one, with
+    /// `Delay` count `delay`, continues it: its `Delay` count grew by the cycles in between
+    /// (or one more, if our last reply was missed too). Without a `Delay` count nothing is
+    /// resumed: a controller that switched RSI off and on again would look the same.
+    fn continues(snap: &EngineSnapshot, steps: u64, delay: Option<u64>) -> bool {
         let (Some(d), Some(d0)) = (delay, snap.last_delay) else {
             return false;
         };
-        let missed = steps - 1;
+        let Some(missed) = steps.checked_sub(1) else {
+            return false;
+        };
         matches!(d.checked_sub(d0), Some(dd) if dd == missed || dd == missed + 1)
     }
 
-    fn resume_session(&mut self, snap: SessionSnapshot, flags: &mut CycleFlags) {
+    fn resume_session(&mut self, snap: EngineSnapshot, flags: &mut CycleFlags) {
         flags.new_session = true;
         flags.resumed = true;
         self.counters.sessions += 1;
         self.counters.resumes += 1;
         self.resume = None;
-        self.ipoc_step = Some(snap.ipoc_step);
-        self.last_ipoc = snap.last_ipoc;
         self.total = snap.last_sent;
         self.sent_sum = snap.sent_sum;
         self.held_lo = snap.held_lo;
         self.held_hi = snap.held_hi;
         self.last_delay = snap.last_delay;
         self.replied = true;
-        self.target = self.plan.correction_at_u(0.0).values;
-        let mut from = snap.last_sent;
-        for (f, hold) in from.iter_mut().zip(self.holds) {
-            if !hold {
-                *f = 0.0;
-            }
-        }
+        self.target = PerAxis::from(self.plan.correction_at_u(0.0).values);
+        // HOLDON=0 axes were reset to zero by the controller while we were away.
+        let from = snap
+            .last_sent
+            .zip_map(self.holds, |v, hold| if hold { v } else { 0.0 });
         self.phase = if self.stop_requested {
             Phase::Stopping { cycle: 0, from }
         } else {
@@ -560,7 +557,6 @@ impl Engine {
 
     /// From the `Delay` count, the range of values the controller holds now (before our
     /// answer to this telegram). `missed`: cycles between the last telegram and this one.
-    #[allow(clippy::needless_range_loop)]
     fn resolve_feedback(&mut self, delay: Option<u64>, missed: u64) {
         let feedback = self.config.mode == CorrectionMode::Absolute && self.replied;
         match (feedback, delay, self.last_delay) {
@@ -584,20 +580,20 @@ impl Engine {
                 if matches!(fate, Fate::Unknown) {
                     self.counters.feedback_unknown += 1;
                 }
-                for i in 0..6 {
-                    let sent = self.total[i];
-                    let (lo, hi) = if !self.holds[i] && (missed > 0 || matches!(fate, Fate::Missed))
-                    {
+                for axis in Axis::ALL {
+                    let sent = self.total[axis];
+                    let hold = self.holds[axis];
+                    let (lo, hi) = if !hold && (missed > 0 || matches!(fate, Fate::Missed)) {
                         // HOLDON=0: a missing reply sets the value to zero.
                         (0.0, 0.0)
                     } else {
                         match fate {
                             Fate::Applied => (sent, sent),
-                            Fate::Missed => (self.held_lo[i], self.held_hi[i]),
+                            Fate::Missed => (self.held_lo[axis], self.held_hi[axis]),
                             Fate::Unknown => {
                                 let (mut lo, mut hi) =
-                                    (self.held_lo[i].min(sent), self.held_hi[i].max(sent));
-                                if !self.holds[i] {
+                                    (self.held_lo[axis].min(sent), self.held_hi[axis].max(sent));
+                                if !hold {
                                     lo = lo.min(0.0);
                                     hi = hi.max(0.0);
                                 }
@@ -605,8 +601,8 @@ impl Engine {
                             }
                         }
                     };
-                    self.held_lo[i] = lo;
-                    self.held_hi[i] = hi;
+                    self.held_lo[axis] = lo;
+                    self.held_hi[axis] = hi;
                 }
             }
             _ => {
@@ -618,73 +614,43 @@ impl Engine {
         self.last_delay = delay;
     }
 
-    /// One cycle: the answer to a telegram. Never fails, never returns a value outside the
-    /// envelope or a non-finite one. Without reply feedback: see [`Engine::step_with_delay`].
-    pub fn step(&mut self, input: &CycleInput) -> CycleOutput {
-        self.step_with_delay(input, None)
-    }
-
-    /// One cycle, with the controller's count of late or missing replies (`Delay` D) from the
-    /// telegram. In absolute mode the count tells whether our last reply was applied; the
-    /// answer then stays within the per-cycle limit of every value the controller may hold,
-    /// so that the limit holds on the robot also when replies are lost.
-    #[allow(clippy::needless_range_loop)] // six axes indexed alike in several arrays
-    pub fn step_with_delay(&mut self, input: &CycleInput, delay: Option<u64>) -> CycleOutput {
+    /// One cycle: the answer to a telegram whose IPOC the tracker judged `continuity`. Never
+    /// fails, never returns a value outside the envelope or a non-finite one. In absolute mode
+    /// the telegram's `Delay` count tells whether our last reply was applied; the answer then
+    /// stays within the per-cycle limit of every value the controller may hold, so that the
+    /// limit holds on the robot also when replies are lost.
+    pub fn step(&mut self, input: &CycleInput, continuity: Continuity) -> CycleOutput {
         let mut flags = CycleFlags::default();
         let mut missed = 0u64;
-        match self.phase {
-            Phase::Idle => match self.resume.take() {
-                Some(snap) if self.continues(&snap, input.ipoc, delay) => {
+        let delay = input.delay;
+        match continuity {
+            Continuity::Duplicate if self.in_session() && self.last_output.is_some() => {
+                self.counters.duplicates += 1;
+                let mut last = self.last_output.expect("checked above");
+                // Only the repetition is news: the events of the repeated cycle were reported
+                // with it.
+                last.flags = CycleFlags {
+                    duplicate: true,
+                    ..CycleFlags::default()
+                };
+                return last;
+            }
+            Continuity::Continues { missed: m } if self.in_session() => {
+                missed = m;
+                self.counters.missed_cycles += m;
+            }
+            Continuity::Restart if self.in_session() => self.start_session(true, &mut flags),
+            Continuity::Start { continues_ended } => match (self.resume.take(), continues_ended) {
+                (Some(snap), Some(steps)) if Self::continues(&snap, steps, delay) => {
                     self.resume_session(snap, &mut flags);
-                    let step = snap.ipoc_step.max(1);
-                    let steps = (input.ipoc - snap.last_ipoc) / step;
                     missed = steps.saturating_sub(1);
                     self.counters.missed_cycles += missed;
-                    self.last_ipoc = input.ipoc;
                 }
-                _ => self.start_session(input.ipoc, false, &mut flags),
+                _ => self.start_session(false, &mut flags),
             },
-            _ => {
-                if input.ipoc == self.last_ipoc
-                    && let Some(mut last) = self.last_output
-                {
-                    self.counters.duplicates += 1;
-                    // Only the repetition is news: the events of the repeated cycle were
-                    // reported with it.
-                    last.flags = CycleFlags {
-                        duplicate: true,
-                        ..CycleFlags::default()
-                    };
-                    return last;
-                }
-                if input.ipoc < self.last_ipoc {
-                    self.start_session(input.ipoc, true, &mut flags);
-                } else {
-                    let delta = input.ipoc - self.last_ipoc;
-                    match self.ipoc_step {
-                        // The session's first step is the controller's (1 in simulators, 4 or
-                        // 12 on hardware), unless a telegram was lost in between: a smaller
-                        // step seen later replaces it.
-                        None => self.ipoc_step = Some(delta),
-                        Some(step) => {
-                            let step = if delta < step {
-                                self.ipoc_step = Some(delta);
-                                delta
-                            } else {
-                                step
-                            };
-                            let steps = delta / step.max(1);
-                            if steps > self.config.restart_gap_cycles {
-                                self.start_session(input.ipoc, true, &mut flags);
-                            } else if steps > 1 {
-                                missed = steps - 1;
-                                self.counters.missed_cycles += missed;
-                            }
-                        }
-                    }
-                    self.last_ipoc = input.ipoc;
-                }
-            }
+            // The tracker and the engine disagree on whether a session runs (cannot happen
+            // through the session core): start afresh, from zero.
+            _ => self.start_session(false, &mut flags),
         }
 
         // The plan's target at the reported position.
@@ -695,8 +661,9 @@ impl Engine {
                     flags.out_of_range = true;
                     self.counters.out_of_range += 1;
                 }
-                if c.values.iter().all(|v| v.is_finite()) {
-                    self.target = c.values;
+                let values = PerAxis::from(c.values);
+                if values.is_finite() {
+                    self.target = values;
                 } else {
                     flags.held = true;
                     self.counters.held += 1;
@@ -709,7 +676,7 @@ impl Engine {
         }
 
         // Ramp factor and the desired total.
-        let mut desired = [0.0; 6];
+        let mut desired = ZERO;
         match &mut self.phase {
             Phase::Running { cycle, from } => {
                 let ramp = u64::from(self.config.ramp_in_cycles);
@@ -719,9 +686,7 @@ impl Engine {
                     ((*cycle + 1) as f64 / ramp as f64).min(1.0)
                 };
                 flags.ramping_in = *cycle + 1 < ramp;
-                for i in 0..6 {
-                    desired[i] = from[i] + k * (self.target[i] - from[i]);
-                }
+                desired = from.zip_map(self.target, |f, t| f + k * (t - f));
                 *cycle += 1;
             }
             Phase::Stopping { cycle, from } => {
@@ -733,9 +698,7 @@ impl Engine {
                 } else {
                     1.0 - (*cycle as f64 / ramp as f64).min(1.0)
                 };
-                for i in 0..6 {
-                    desired[i] = k * from[i];
-                }
+                desired = from.map(|f| k * f);
             }
             Phase::Idle => {}
         }
@@ -743,8 +706,8 @@ impl Engine {
         // What the controller holds now: our last answer, or a range when the feedback says
         // it may not have been applied.
         if flags.new_session && !flags.resumed {
-            self.held_lo = [0.0; 6];
-            self.held_hi = [0.0; 6];
+            self.held_lo = ZERO;
+            self.held_hi = ZERO;
             self.last_delay = delay;
         } else {
             self.resolve_feedback(delay, missed);
@@ -753,16 +716,16 @@ impl Engine {
         // The envelope: rate (within `per_cycle` of every value the controller may hold),
         // then total (clamping the total moves towards those values, which are within the
         // limit, so the rate bound still holds).
-        let mut total = [0.0; 6];
-        for i in 0..6 {
-            let lim = self.config.limits[i];
-            let d = if desired[i].is_finite() {
-                desired[i]
+        let mut total = ZERO;
+        for axis in Axis::ALL {
+            let lim = self.config.limits[axis];
+            let d = if desired[axis].is_finite() {
+                desired[axis]
             } else {
-                self.total[i]
+                self.total[axis]
             };
-            let mut lo = self.held_hi[i] - lim.per_cycle;
-            let mut hi = self.held_lo[i] + lim.per_cycle;
+            let mut lo = self.held_hi[axis] - lim.per_cycle;
+            let mut hi = self.held_lo[axis] + lim.per_cycle;
             if lo > hi {
                 // Only with HOLDON=0 and an unknown fate: no value is within the limit of all.
                 let mid = 0.5 * (lo + hi);
@@ -784,7 +747,7 @@ impl Engine {
                 v = -lim.total;
                 flags.limited_total = true;
             }
-            total[i] = v;
+            total[axis] = v;
         }
         if flags.limited_rate {
             self.counters.limited_rate += 1;
@@ -798,20 +761,20 @@ impl Engine {
             CorrectionMode::Relative => {
                 let applied = input
                     .applied
-                    .filter(|a| a.iter().all(|v| v.is_finite()))
+                    .filter(PerAxis::is_finite)
                     .unwrap_or(self.sent_sum);
-                let mut inc = [0.0; 6];
-                for i in 0..6 {
-                    let lim = self.config.limits[i];
+                let mut inc = ZERO;
+                for axis in Axis::ALL {
+                    let lim = self.config.limits[axis];
                     // The increment that brings the applied total to ours, itself limited.
-                    let mut d = (total[i] - applied[i]).clamp(-lim.per_cycle, lim.per_cycle);
+                    let mut d = (total[axis] - applied[axis]).clamp(-lim.per_cycle, lim.per_cycle);
                     // Never push the applied total past the total limit.
-                    d = (applied[i] + d).clamp(-lim.total, lim.total) - applied[i];
+                    d = (applied[axis] + d).clamp(-lim.total, lim.total) - applied[axis];
                     if !d.is_finite() {
                         d = 0.0;
                     }
-                    inc[i] = d;
-                    self.sent_sum[i] += d;
+                    inc[axis] = d;
+                    self.sent_sum[axis] += d;
                 }
                 inc
             }

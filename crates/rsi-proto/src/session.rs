@@ -1,19 +1,33 @@
-//! The sans-IO RSI session: a `<Rob>` datagram in, a `<Sen>` datagram out. It joins the
-//! protocol codec (driven by the controller's `RSI_EthernetConfig.xml`) and the correction
-//! [`Engine`]. No sockets and no clocks: the server loop, the replay tool and the tests drive it
-//! with byte strings. No heap allocation per datagram in steady state.
+//! The sans-IO RSI session: a `<Rob>` datagram in, a `<Sen>` datagram out, with the time and
+//! the sender passed in (`handle(now, from, datagram, out)`, in the manner of quinn-proto). It
+//! joins the protocol codec (driven by the controller's `RSI_EthernetConfig.xml`), the IPOC
+//! tracker and the correction [`Engine`], and makes every decision the I/O shell used to:
 //!
-//! Before the engine sees a telegram, the session checks its IPOC against the running session
-//! ([`Engine::check_ipoc`]): a telegram a little older than the last one (a reordered or late
-//! datagram) is not answered ([`Ignored::Stale`]); a jump (backwards or far forward) is taken
-//! as a controller restart only when the next telegram continues from it, so that one stray
-//! datagram cannot reset the correction ([`Ignored::Unconfirmed`]). A real restart costs the
-//! controller one missing reply.
+//! - **which sender is the controller**: [`PeerPolicy::controller`]; a session is locked to the
+//!   address that started it, other senders are [`Handled::Foreign`] and leave it untouched;
+//! - **when a session has ended**: no telegram for [`PeerPolicy::session_timeout`] (checked on
+//!   every datagram and by [`RsiCore::handle_timeout`]); the ended session can be resumed by
+//!   the next telegram that continues its IPOC and Delay count;
+//! - **when a new plan takes effect**: a plan offered with [`RsiCore::offer_plan`] waits until
+//!   no session is active, then takes effect at the next session start;
+//! - **which telegrams are answered**: the [`IpocTracker`] says whether a telegram continues the
+//!   session, repeats it, is stale (not answered) or jumps (a restart once confirmed).
+//!
+//! No sockets and no clocks: the server loop, the replay tool (with the recording's
+//! timestamps), the in-process simulation and the tests drive it alike. No heap allocation per
+//! datagram in steady state.
 
-use plan::{Axis, PlanEvaluator};
+use core::net::{IpAddr, SocketAddr};
+use core::time::Duration;
 
-use crate::engine::{CycleInput, CycleOutput, Engine, EngineConfig, IpocCheck, SessionSnapshot};
+use plan::{Axis, PerAxis, PlanEvaluator};
+
+use crate::engine::{CycleInput, CycleOutput, Engine, EngineConfig, EngineSnapshot};
+pub use crate::ipoc::Ignored;
+use crate::ipoc::{IpocTracker, IpocVerdict};
 use crate::protocol::{EthernetConfig, Root, SlotId, TelegramError, Values, WriteError};
+use crate::state::SessionSnapshot;
+use crate::time::Timestamp;
 
 /// Which telegram elements the session reads and writes.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -30,8 +44,8 @@ pub struct CoreConfig {
     pub decimals: u8,
     /// The SEND slot with the controller's count of late or missing replies (`DEF_Delay`
     /// gives `Delay.D`); when the telegram carries it, the per-cycle limit holds against the
-    /// value the controller actually holds (see [`Engine::step_with_delay`]) and an
-    /// interrupted session can be resumed. Empty: not used.
+    /// value the controller actually holds and an interrupted session can be resumed. Empty:
+    /// not used.
     pub delay: String,
 }
 
@@ -43,6 +57,38 @@ impl Default for CoreConfig {
             applied: None,
             decimals: crate::protocol::DEFAULT_DECIMALS,
             delay: "Delay.D".into(),
+        }
+    }
+}
+
+/// Which controller addresses are answered.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ControllerFilter {
+    /// Any address; a session is locked to the address that started it until it ends.
+    #[default]
+    Any,
+    /// Only this address.
+    Only(IpAddr),
+}
+
+/// Who the controller is and how long it may stay silent.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PeerPolicy {
+    /// Which controllers are answered.
+    pub controller: ControllerFilter,
+    /// With no datagram for this long, the session ends (the next telegram starts a new one
+    /// or resumes it).
+    pub session_timeout: Duration,
+}
+
+/// The default session timeout, 500 ms (about 40 cycles at 12 ms).
+pub const DEFAULT_SESSION_TIMEOUT: Duration = Duration::from_millis(500);
+
+impl Default for PeerPolicy {
+    fn default() -> Self {
+        Self {
+            controller: ControllerFilter::Any,
+            session_timeout: DEFAULT_SESSION_TIMEOUT,
         }
     }
 }
@@ -75,20 +121,6 @@ pub enum CoreError {
     Envelope(String),
 }
 
-/// The largest IPOC step of a real controller (IPOC in ms, 12 ms cycle).
-const MAX_IPOC_STEP: u64 = 12;
-
-/// Why a readable telegram was not answered.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Ignored {
-    /// Its IPOC is older than the session's last one, by at most the restart gap: a reordered
-    /// or late datagram (the controller has moved on; an answer would only confuse it).
-    Stale,
-    /// Its IPOC jumps away from the session's (backwards, or forward by more than the restart
-    /// gap): a restart is taken only when the next telegram continues from this one.
-    Unconfirmed,
-}
-
 /// What happened to one datagram.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Handled {
@@ -115,9 +147,22 @@ pub enum Handled {
         /// Why.
         reason: Ignored,
     },
+    /// From an address that is not the controller (or not the session's): dropped, the
+    /// session untouched.
+    Foreign,
     /// The reply could not be written (cannot happen with the engine's finite, bounded
     /// output): no reply rather than a half-written one.
     WriteFailed(WriteError),
+}
+
+/// Something the shell may want to log, drained with [`RsiCore::poll_event`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CoreEvent {
+    /// The session ended: no telegram for the session timeout.
+    SessionTimedOut,
+    /// A plan offered with [`RsiCore::offer_plan`] was taken (no session active); it takes
+    /// effect at the next session start.
+    PlanTaken,
 }
 
 /// Counts of what the session has seen.
@@ -137,10 +182,14 @@ pub struct CoreCounters {
     pub ignored_stale: u64,
     /// Telegrams not answered because their IPOC jump was not (yet) confirmed.
     pub ignored_unconfirmed: u64,
+    /// Datagrams from an address that is not the controller: dropped.
+    pub foreign: u64,
+    /// Sessions that ended by a timeout.
+    pub sessions_timed_out: u64,
 }
 
 /// A plan checked against the controller's config, ready to take effect at the next session
-/// start ([`RsiCore::set_pending_plan`]). Made off the per-cycle path (a helper thread).
+/// start ([`RsiCore::offer_plan`]). Made off the per-cycle path (a helper thread).
 #[derive(Debug, Clone)]
 pub struct PlanSwap {
     evaluator: PlanEvaluator,
@@ -178,14 +227,9 @@ impl PlanSwap {
     }
 }
 
-fn correction_slots(ethernet: &EthernetConfig, config: &CoreConfig) -> [Option<SlotId>; 6] {
+fn correction_slots(ethernet: &EthernetConfig, config: &CoreConfig) -> PerAxis<Option<SlotId>> {
     let receive = ethernet.receive_layout();
-    let mut correction = [None; 6];
-    for axis in Axis::ALL {
-        let tag = format!("{}.{}", config.correction, axis.attribute());
-        correction[axis.index()] = receive.slot(&tag);
-    }
-    correction
+    PerAxis::from_fn(|axis| receive.slot(&format!("{}.{}", config.correction, axis.attribute())))
 }
 
 fn check_axes(
@@ -195,7 +239,7 @@ fn check_axes(
 ) -> Result<(), CoreError> {
     let correction = correction_slots(ethernet, config);
     for axis in axes {
-        if correction[axis.index()].is_none() {
+        if correction[axis].is_none() {
             return Err(CoreError::MissingCorrection {
                 config: ethernet.source_name().to_string(),
                 tag: format!("{}.{}", config.correction, axis.attribute()),
@@ -206,26 +250,62 @@ fn check_axes(
     Ok(())
 }
 
-/// One RSI session: codec, engine and reusable buffers. Cloning copies the session's state
-/// (for replaying or fuzzing from a given state).
+/// Small fixed queue of events (no allocation).
+#[derive(Debug, Clone, Default)]
+struct Events {
+    queue: [Option<CoreEvent>; 4],
+    len: usize,
+}
+
+impl Events {
+    fn push(&mut self, e: CoreEvent) {
+        if self.len < self.queue.len() {
+            self.queue[self.len] = Some(e);
+            self.len += 1;
+        }
+    }
+
+    fn pop(&mut self) -> Option<CoreEvent> {
+        if self.len == 0 {
+            return None;
+        }
+        let e = self.queue[0].take();
+        self.queue.rotate_left(1);
+        self.len -= 1;
+        e
+    }
+}
+
+/// One RSI session: codec, IPOC tracker, engine, peer policy and reusable buffers. Cloning
+/// copies the session's state (for replaying or fuzzing from a given state).
 #[derive(Debug, Clone)]
 pub struct RsiCore {
     ethernet: EthernetConfig,
     config: CoreConfig,
     engine: Engine,
+    ipoc: IpocTracker,
+    policy: PeerPolicy,
     rob: Values,
     sen: Values,
     source: SlotId,
-    correction: [Option<SlotId>; 6],
-    applied: Option<[Option<SlotId>; 6]>,
+    correction: PerAxis<Option<SlotId>>,
+    applied: Option<PerAxis<Option<SlotId>>>,
     delay: Option<SlotId>,
-    /// An IPOC jump waiting for the next telegram to confirm it.
-    candidate: Option<u64>,
+    /// The controller the running session is locked to.
+    peer: Option<SocketAddr>,
+    /// When the session's last telegram came.
+    last_rx: Timestamp,
+    /// A plan offered during a session, taken when it ends.
+    queued: Option<PlanSwap>,
+    /// The fingerprint of the plan taken last, if any.
+    plan_sha256: Option<String>,
+    events: Events,
     counters: CoreCounters,
 }
 
 impl RsiCore {
-    /// Sets up a session for a controller config and a plan.
+    /// Sets up a session for a controller config and a plan, with the default
+    /// [`PeerPolicy`] (any controller, 500 ms timeout).
     pub fn new(
         ethernet: EthernetConfig,
         plan: PlanEvaluator,
@@ -243,33 +323,31 @@ impl RsiCore {
             })?;
         let correction = correction_slots(&ethernet, &config);
         check_axes(&ethernet, &config, plan.axes())?;
-        let mut holds = [true; 6];
-        for i in 0..6 {
-            if let Some(def) = correction[i].and_then(|s| receive.slot_def(s)) {
-                holds[i] = def.hold_on;
-            }
-        }
+        let holds = correction.map(|slot| {
+            slot.and_then(|s| receive.slot_def(s))
+                .is_none_or(|def| def.hold_on)
+        });
         let delay = if config.delay.is_empty() {
             None
         } else {
             send.slot(&config.delay)
         };
-        let applied = config.applied.as_ref().map(|tag| {
-            let mut a = [None; 6];
-            for axis in Axis::ALL {
-                a[axis.index()] = send.slot(&format!("{tag}.{}", axis.attribute()));
-            }
-            a
-        });
+        let applied = config
+            .applied
+            .as_ref()
+            .map(|tag| PerAxis::from_fn(|axis| send.slot(&format!("{tag}.{}", axis.attribute()))));
         let rob = send.new_values();
         let mut sen = receive.new_values();
         // Elements the engine does not drive (digital outputs, Tech values, EStr) are sent as
         // zero / empty.
         sen.fill_missing_with_zero();
+        let ipoc = IpocTracker::new(engine.restart_gap_cycles);
         let mut engine = Engine::new(plan, engine);
         engine.set_controller_holds(holds);
         Ok(Self {
             engine,
+            ipoc,
+            policy: PeerPolicy::default(),
             ethernet,
             config,
             rob,
@@ -278,24 +356,78 @@ impl RsiCore {
             correction,
             applied,
             delay,
-            candidate: None,
+            peer: None,
+            last_rx: Timestamp::ZERO,
+            queued: None,
+            plan_sha256: None,
+            events: Events::default(),
             counters: CoreCounters::default(),
         })
     }
 
-    /// A plan for the next session start (see [`Engine::set_pending_plan`]).
-    pub fn set_pending_plan(&mut self, swap: PlanSwap) {
-        self.engine.set_pending_plan(swap.evaluator, swap.engine);
+    /// The same session with another peer policy.
+    pub fn with_policy(mut self, policy: PeerPolicy) -> Self {
+        self.policy = policy;
+        self
+    }
+
+    /// The peer policy in force.
+    pub fn policy(&self) -> &PeerPolicy {
+        &self.policy
+    }
+
+    /// Offers a plan: taken at once when no session is active, else when the session ends;
+    /// it takes effect at the next session start (never in a resumed session). A later offer
+    /// replaces one not yet taken.
+    pub fn offer_plan(&mut self, swap: PlanSwap) {
+        self.queued = Some(swap);
+        if self.peer.is_none() {
+            self.take_queued_plan();
+        }
+    }
+
+    fn take_queued_plan(&mut self) {
+        if let Some(swap) = self.queued.take() {
+            self.plan_sha256 = Some(swap.sha256);
+            self.engine.set_pending_plan(swap.evaluator, swap.engine);
+            self.events.push(CoreEvent::PlanTaken);
+        }
+    }
+
+    /// The fingerprint of the last plan taken with [`RsiCore::offer_plan`].
+    pub fn taken_plan_sha256(&self) -> Option<&str> {
+        self.plan_sha256.as_deref()
     }
 
     /// The state to resume the running session from, after a server restart.
     pub fn snapshot(&self) -> Option<SessionSnapshot> {
-        self.engine.snapshot()
+        let e = self.engine.snapshot()?;
+        Some(SessionSnapshot {
+            last_ipoc: self.ipoc.last()?,
+            ipoc_step: self.ipoc.step().unwrap_or(0),
+            last_delay: e.last_delay,
+            last_sent: e.last_sent,
+            held_lo: e.held_lo,
+            held_hi: e.held_hi,
+            sent_sum: e.sent_sum,
+        })
     }
 
-    /// Offers a saved session to the next telegram (see [`Engine::offer_resume`]).
+    /// Offers a saved session to the next telegram: resumed if it continues the saved IPOC
+    /// clock and Delay count (see [`Engine::offer_resume`]).
     pub fn offer_resume(&mut self, snapshot: SessionSnapshot) {
-        self.engine.offer_resume(snapshot);
+        if self.engine.in_session() {
+            return;
+        }
+        self.ipoc
+            .offer_ended(snapshot.last_ipoc, snapshot.ipoc_step);
+        self.engine.offer_resume(EngineSnapshot {
+            last_delay: snapshot.last_delay,
+            last_sent: snapshot.last_sent,
+            held_lo: snapshot.held_lo,
+            held_hi: snapshot.held_hi,
+            sent_sum: snapshot.sent_sum,
+        });
     }
 
     /// The controller's config.
@@ -308,14 +440,63 @@ impl RsiCore {
         &self.engine
     }
 
+    /// The IPOC tracker (the session's clock).
+    pub fn ipoc(&self) -> &IpocTracker {
+        &self.ipoc
+    }
+
     /// Asks the engine to ramp out.
     pub fn request_stop(&mut self) {
         self.engine.request_stop();
     }
 
-    /// Ends the session (the controller has gone): the next telegram starts from zero.
+    /// Whether a stop was requested and the correction is back at zero.
+    pub fn stopped(&self) -> bool {
+        self.engine.stopped()
+    }
+
+    /// The controller the running session is locked to; `None` when no session is active.
+    pub fn peer(&self) -> Option<SocketAddr> {
+        self.peer
+    }
+
+    /// Whether a session is active (a controller has sent within the session timeout).
+    pub fn session_active(&self) -> bool {
+        self.peer.is_some()
+    }
+
+    /// Ends the session (the controller has gone): the next telegram starts a new one, or
+    /// resumes this one if it continues its IPOC and Delay count.
     pub fn end_session(&mut self) {
         self.engine.end_session();
+        self.ipoc.end();
+        self.peer = None;
+        self.take_queued_plan();
+    }
+
+    /// Ends the session if the controller has been silent for the session timeout at `now`;
+    /// returns whether it did. Call it when no datagram came for a while ([`RsiCore::handle`]
+    /// checks it on every datagram).
+    pub fn handle_timeout(&mut self, now: Timestamp) -> bool {
+        if self.peer.is_some() && now.saturating_since(self.last_rx) >= self.policy.session_timeout
+        {
+            self.counters.sessions_timed_out += 1;
+            self.events.push(CoreEvent::SessionTimedOut);
+            self.end_session();
+            return true;
+        }
+        false
+    }
+
+    /// When [`RsiCore::handle_timeout`] should next be called, if a session is active.
+    pub fn timeout_at(&self) -> Option<Timestamp> {
+        self.peer
+            .map(|_| self.last_rx.saturating_add(self.policy.session_timeout))
+    }
+
+    /// The next event for the shell to log, if any.
+    pub fn poll_event(&mut self) -> Option<CoreEvent> {
+        self.events.pop()
     }
 
     /// The counters.
@@ -323,20 +504,40 @@ impl RsiCore {
         &self.counters
     }
 
-    /// Handles one datagram from the controller; on [`Handled::Reply`] the reply is in `out`
-    /// (cleared first; reuse it across calls so that no allocation happens per cycle).
-    pub fn handle(&mut self, datagram: &[u8], out: &mut Vec<u8>) -> Handled {
+    fn is_controller(&self, from: SocketAddr) -> bool {
+        let allowed = match self.policy.controller {
+            ControllerFilter::Only(ip) => from.ip() == ip,
+            ControllerFilter::Any => true,
+        };
+        allowed && self.peer.is_none_or(|p| p == from)
+    }
+
+    /// Handles one datagram that arrived at `now` from `from`; on [`Handled::Reply`] the reply
+    /// is in `out` (cleared first; reuse it across calls so that no allocation happens per
+    /// cycle), to be sent to `from`.
+    pub fn handle(
+        &mut self,
+        now: Timestamp,
+        from: SocketAddr,
+        datagram: &[u8],
+        out: &mut Vec<u8>,
+    ) -> Handled {
         self.counters.datagrams += 1;
         out.clear();
+        self.handle_timeout(now);
+        if !self.is_controller(from) {
+            self.counters.foreign += 1;
+            return Handled::Foreign;
+        }
         let layout = self.ethernet.send_layout();
-        let (ipoc, input, degraded, delay) = match layout.parse(datagram, Root::Rob, &mut self.rob)
-        {
+        let (ipoc, input, degraded) = match layout.parse(datagram, Root::Rob, &mut self.rob) {
             Ok(t) => {
+                let rob = &self.rob;
                 let applied = self.applied.and_then(|slots| {
-                    let mut a = [0.0; 6];
-                    for i in 0..6 {
-                        a[i] = match slots[i] {
-                            Some(s) => self.rob.get(s)?,
+                    let mut a = PerAxis::splat(0.0);
+                    for (axis, slot) in slots.iter() {
+                        a[axis] = match slot {
+                            Some(s) => rob.get(*s)?,
                             None => 0.0,
                         };
                     }
@@ -344,18 +545,17 @@ impl RsiCore {
                 });
                 let delay = self
                     .delay
-                    .and_then(|s| self.rob.get(s))
+                    .and_then(|s| rob.get(s))
                     .filter(|d| d.is_finite() && *d >= 0.0 && *d <= 1e15 && d.fract() == 0.0)
                     .map(|d| d as u64);
                 (
                     t.ipoc,
                     CycleInput {
-                        ipoc: t.ipoc,
-                        position: self.rob.get(self.source),
+                        position: rob.get(self.source),
                         applied,
+                        delay,
                     },
                     false,
-                    delay,
                 )
             }
             Err(e) => {
@@ -366,16 +566,7 @@ impl RsiCore {
                     TelegramError::NotANumber { .. } | TelegramError::NonFinite { .. }
                 );
                 match (value_error, find_ipoc(datagram)) {
-                    (true, Some(ipoc)) => (
-                        ipoc,
-                        CycleInput {
-                            ipoc,
-                            position: None,
-                            applied: None,
-                        },
-                        true,
-                        None,
-                    ),
+                    (true, Some(ipoc)) => (ipoc, CycleInput::default(), true),
                     _ => {
                         self.counters.rejected += 1;
                         return Handled::Rejected(e);
@@ -383,48 +574,31 @@ impl RsiCore {
                 }
             }
         };
-        match self.engine.check_ipoc(ipoc) {
-            IpocCheck::Stale => {
-                self.counters.ignored_stale += 1;
-                return Handled::Ignored {
-                    ipoc,
-                    reason: Ignored::Stale,
-                };
-            }
-            IpocCheck::Discontinuity => {
-                // Before the step is learned, the largest real one (12 ms IPO cycles) is assumed.
-                let window = self.engine.ipoc_window().unwrap_or(
-                    self.engine
-                        .config()
-                        .restart_gap_cycles
-                        .saturating_mul(MAX_IPOC_STEP),
-                );
-                let confirmed = self
-                    .candidate
-                    .is_some_and(|c| ipoc > c && ipoc - c <= window);
-                if !confirmed {
-                    self.candidate = Some(ipoc);
-                    self.counters.ignored_unconfirmed += 1;
-                    return Handled::Ignored {
-                        ipoc,
-                        reason: Ignored::Unconfirmed,
-                    };
+        let continuity = match self.ipoc.observe(ipoc) {
+            IpocVerdict::Answer(c) => c,
+            IpocVerdict::Ignore(reason) => {
+                self.peer = Some(from);
+                self.last_rx = now;
+                match reason {
+                    Ignored::Stale => self.counters.ignored_stale += 1,
+                    Ignored::Unconfirmed => self.counters.ignored_unconfirmed += 1,
                 }
-                self.candidate = None;
+                return Handled::Ignored { ipoc, reason };
             }
-            IpocCheck::NoSession | IpocCheck::Duplicate | IpocCheck::Continues => {
-                self.candidate = None;
-            }
+        };
+        self.peer = Some(from);
+        self.last_rx = now;
+        let output = self.engine.step(&input, continuity);
+        if output.flags.plan_swapped {
+            self.ipoc.set_gap(self.engine.config().restart_gap_cycles);
         }
         if self.ethernet.only_send() {
-            self.engine.step_with_delay(&input, delay);
             return Handled::NoReplyExpected { ipoc };
         }
-        let output = self.engine.step_with_delay(&input, delay);
-        for i in 0..6 {
-            if let Some(slot) = self.correction[i] {
+        for (axis, slot) in self.correction.iter() {
+            if let Some(slot) = slot {
                 // Engine values are finite and within limits; set() cannot fail on them.
-                let _ = self.sen.set(slot, output.values[i]);
+                let _ = self.sen.set(*slot, output.values[axis]);
             }
         }
         let receive = self.ethernet.receive_layout();
@@ -460,7 +634,7 @@ pub fn find_ipoc(datagram: &[u8]) -> Option<u64> {
     let start = datagram.windows(OPEN.len()).position(|w| w == OPEN)? + OPEN.len();
     let rest = &datagram[start..];
     let end = rest.iter().position(|&b| b == b'<')?;
-    let text = std::str::from_utf8(&rest[..end]).ok()?.trim();
+    let text = core::str::from_utf8(&rest[..end]).ok()?.trim();
     if text.is_empty() || text.len() > 20 || !text.bytes().all(|b| b.is_ascii_digit()) {
         return None;
     }

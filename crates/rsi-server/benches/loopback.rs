@@ -14,9 +14,7 @@ use hdrhistogram::Histogram;
 use rsi_proto::engine::EngineConfig;
 use rsi_proto::protocol::EthernetConfig;
 use rsi_proto::session::{CoreConfig, RsiCore};
-use rsi_server::server::{
-    ControllerFilter, RealtimeOptions, Server, ServerOptions, apply_realtime,
-};
+use rsi_server::server::{RealtimeOptions, Server, ServerOptions, apply_realtime};
 
 const TELEGRAM: &[u8] =
     include_bytes!("../../../testdata/rsi-configs/kuka-rsi_MathiasBalling/kr10_monitor_first.xml");
@@ -57,13 +55,15 @@ fn spawn_serve(stop: Arc<AtomicBool>) -> SocketAddr {
         EngineConfig::from_plan(&plan),
         CoreConfig::default(),
     )
-    .unwrap();
+    .unwrap()
+    .with_policy(rsi_proto::PeerPolicy {
+        session_timeout: Duration::from_secs(3600),
+        ..Default::default()
+    });
     let server = Server::bind(
         core,
         ServerOptions {
             listen: "127.0.0.1:0".parse().unwrap(),
-            controller: ControllerFilter::Any,
-            session_timeout: Duration::from_secs(3600),
             ..ServerOptions::default()
         },
     )

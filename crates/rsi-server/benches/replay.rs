@@ -55,7 +55,9 @@ fn main() {
                 payload: t.as_bytes(),
             })
             .unwrap();
-            if let Handled::Reply { .. } = recorder_core.handle(t.as_bytes(), &mut out) {
+            let now = rsi_proto::Timestamp::from_nanos(ts);
+            let from = std::net::SocketAddr::V4(robot);
+            if let Handled::Reply { .. } = recorder_core.handle(now, from, t.as_bytes(), &mut out) {
                 w.write_datagram(DatagramRef {
                     timestamp_ns: ts + 60_000,
                     src: server,

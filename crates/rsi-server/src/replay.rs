@@ -2,10 +2,11 @@
 //! or over UDP against a running server (a timing test). The capture may come from our own
 //! recorder or from tcpdump/Wireshark at a real controller.
 
-use std::net::SocketAddrV4;
+use std::net::{SocketAddr, SocketAddrV4};
 
 use capture::{Capture, Datagram};
 
+use rsi_proto::Timestamp;
 use rsi_proto::protocol::{EthernetConfig, Root, Values};
 use rsi_proto::session::{Handled, RsiCore, find_ipoc};
 
@@ -299,9 +300,10 @@ fn compare(
     (!diffs.is_empty()).then(|| diffs.join("; "))
 }
 
-/// Replays a session in process: every telegram through `core` (deterministic, no sockets,
-/// as fast as possible), each produced reply compared with the recorded one, values within
-/// `tolerance` (mm or degrees).
+/// Replays a session in process: every telegram through `core` with its recorded time and
+/// sender (deterministic, no sockets, as fast as possible: session timeouts happen as they did
+/// on the wire), each produced reply compared with the recorded one, values within `tolerance`
+/// (mm or degrees).
 pub fn replay_in_process(
     session: &Session<'_>,
     core: &mut RsiCore,
@@ -332,7 +334,12 @@ pub fn replay_in_process(
             turnaround.push(r.timestamp_ns.saturating_sub(ex.telegram.timestamp_ns));
         }
         let produced = matches!(
-            core.handle(&ex.telegram.payload, &mut out),
+            core.handle(
+                Timestamp::from_nanos(ex.telegram.timestamp_ns),
+                SocketAddr::V4(ex.telegram.src),
+                &ex.telegram.payload,
+                &mut out
+            ),
             Handled::Reply { .. }
         );
         match (ex.reply, produced) {

@@ -16,7 +16,7 @@
 //! - plans handed over with [`Server::plan_swaps`] (e.g. by [`spawn_plan_watcher`]) are taken
 //!   only while no session is active, and take effect at the next session start.
 
-use std::net::{IpAddr, SocketAddr, UdpSocket};
+use std::net::{SocketAddr, UdpSocket};
 use std::os::unix::fs::FileExt;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -25,18 +25,8 @@ use std::sync::mpsc::{Receiver, Sender};
 use std::time::{Duration, Instant};
 
 use hdrhistogram::Histogram;
-
-use rsi_proto::engine::SessionSnapshot;
-use rsi_proto::session::{Handled, Ignored, PlanSwap, RsiCore};
-
-/// Which controller addresses are answered.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ControllerFilter {
-    /// Any address; a session is locked to the address that started it until it ends.
-    Any,
-    /// Only this address.
-    Only(IpAddr),
-}
+use rsi_proto::state::{STATE_RECORD_LEN, SessionSnapshot, decode_state, encode_state};
+use rsi_proto::{CoreEvent, Handled, Ignored, PlanSwap, RsiCore, Timestamp};
 
 /// Real-time settings, applied to the server thread when the OS allows.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -59,15 +49,12 @@ impl Default for RealtimeOptions {
     }
 }
 
-/// Settings of the UDP loop.
+/// Settings of the UDP loop. Who the controller is and the session timeout are the session
+/// core's ([`rsi_proto::PeerPolicy`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ServerOptions {
     /// Where to listen.
     pub listen: SocketAddr,
-    /// Which controllers are answered.
-    pub controller: ControllerFilter,
-    /// With no datagram for this long, the session ends (the next one starts from zero).
-    pub session_timeout: Duration,
     /// How often a summary line is logged.
     pub summary_interval: Duration,
     /// Real-time settings.
@@ -82,8 +69,6 @@ impl Default for ServerOptions {
     fn default() -> Self {
         Self {
             listen: SocketAddr::from(([0, 0, 0, 0], 49152)),
-            controller: ControllerFilter::Any,
-            session_timeout: Duration::from_millis(500),
             summary_interval: Duration::from_secs(10),
             realtime: RealtimeOptions::default(),
             state_file: None,
@@ -267,82 +252,6 @@ pub struct Server {
     swaps_rx: Receiver<PlanSwap>,
 }
 
-/// Length of the state file's record, bytes.
-pub const STATE_RECORD_LEN: usize = 8 + 8 * 4 + 8 * 6 * 4 + 8;
-const STATE_MAGIC: &[u8; 8] = b"FSWRSIS1";
-
-fn fnv1a(bytes: &[u8]) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for &b in bytes {
-        h ^= u64::from(b);
-        h = h.wrapping_mul(0x0100_0000_01b3);
-    }
-    h
-}
-
-/// The state file's record: magic, last IPOC, IPOC step, Delay count (u64::MAX: none), a
-/// flags word, then last sent, held low, held high and the relative-mode sum (6 f64 each,
-/// little endian), then an FNV-1a hash of all before it.
-pub fn encode_state(s: &SessionSnapshot) -> [u8; STATE_RECORD_LEN] {
-    let mut b = [0u8; STATE_RECORD_LEN];
-    b[..8].copy_from_slice(STATE_MAGIC);
-    let mut at = 8;
-    let mut put = |b: &mut [u8; STATE_RECORD_LEN], v: u64| {
-        b[at..at + 8].copy_from_slice(&v.to_le_bytes());
-        at += 8;
-    };
-    put(&mut b, s.last_ipoc);
-    put(&mut b, s.ipoc_step);
-    put(&mut b, s.last_delay.unwrap_or(u64::MAX));
-    put(&mut b, 1);
-    for arr in [&s.last_sent, &s.held_lo, &s.held_hi, &s.sent_sum] {
-        for v in arr {
-            put(&mut b, v.to_bits());
-        }
-    }
-    let h = fnv1a(&b[..STATE_RECORD_LEN - 8]);
-    b[STATE_RECORD_LEN - 8..].copy_from_slice(&h.to_le_bytes());
-    b
-}
-
-/// Reads a record written by [`encode_state`]; `None` when it is not one (empty file, torn
-/// or foreign content).
-pub fn decode_state(b: &[u8]) -> Option<SessionSnapshot> {
-    if b.len() < STATE_RECORD_LEN || &b[..8] != STATE_MAGIC {
-        return None;
-    }
-    let want = u64::from_le_bytes(b[STATE_RECORD_LEN - 8..STATE_RECORD_LEN].try_into().ok()?);
-    if fnv1a(&b[..STATE_RECORD_LEN - 8]) != want {
-        return None;
-    }
-    let word = |i: usize| -> u64 {
-        let at = 8 + 8 * i;
-        let mut w = [0u8; 8];
-        w.copy_from_slice(&b[at..at + 8]);
-        u64::from_le_bytes(w)
-    };
-    if word(3) != 1 {
-        return None;
-    }
-    let arr = |k: usize| -> [f64; 6] {
-        let mut a = [0.0; 6];
-        for (i, v) in a.iter_mut().enumerate() {
-            *v = f64::from_bits(word(4 + 6 * k + i));
-        }
-        a
-    };
-    let delay = word(2);
-    Some(SessionSnapshot {
-        last_ipoc: word(0),
-        ipoc_step: word(1),
-        last_delay: (delay != u64::MAX).then_some(delay),
-        last_sent: arr(0),
-        held_lo: arr(1),
-        held_hi: arr(2),
-        sent_sum: arr(3),
-    })
-}
-
 fn open_state(path: &Path) -> Result<(std::fs::File, Option<SessionSnapshot>), ServerError> {
     let err = |error| ServerError::StateFile {
         path: path.to_owned(),
@@ -445,6 +354,11 @@ impl Server {
     /// there to ramp out for). `on_datagram` sees every datagram received from the controller
     /// and every reply sent to it, with the controller's address and the time (for recording);
     /// it must not block.
+    ///
+    /// The loop only receives, hands the datagram to the session core with the time and the
+    /// sender, sends the reply, writes the state file, logs and counts: every decision (who
+    /// the controller is, when a session ended, when a plan takes effect, what to answer) is
+    /// the core's.
     pub fn run(
         mut self,
         shutdown: &AtomicBool,
@@ -459,13 +373,10 @@ impl Server {
             state_loaded: self.state_loaded,
             ..ServerSummary::default()
         };
-        let mut log_rejected = RateLimitedLog::new();
-        let mut log_foreign = RateLimitedLog::new();
-        let mut log_ignored = RateLimitedLog::new();
-        let mut log_state = RateLimitedLog::new();
+        let mut logs = Logs::default();
         let interval = self.options.summary_interval;
-        let mut peer: Option<SocketAddr> = None;
-        let mut last_rx = Instant::now();
+        let epoch = Instant::now();
+        let stamp = |t: Instant| Timestamp::from_duration(t.saturating_duration_since(epoch));
         let mut last_summary = Instant::now();
         let mut stopping = false;
         loop {
@@ -473,8 +384,11 @@ impl Server {
                 stopping = true;
                 self.core.request_stop();
             }
-            if stopping && (self.core.engine().stopped() || peer.is_none()) {
+            if stopping && (self.core.stopped() || !self.core.session_active()) {
                 break;
+            }
+            while let Ok(swap) = self.swaps_rx.try_recv() {
+                self.core.offer_plan(swap);
             }
             let (n, from) = match self.socket.recv_from(&mut buf) {
                 Ok(r) => r,
@@ -484,20 +398,11 @@ impl Server {
                         std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
                     ) =>
                 {
-                    if peer.is_some() && last_rx.elapsed() >= self.options.session_timeout {
-                        peer = None;
-                        self.core.end_session();
-                        summary.sessions_timed_out += 1;
-                        tracing::info!(
-                            "session ended: no telegram for {:?} (resumed if the controller's next telegram continues it)",
-                            self.options.session_timeout
-                        );
-                    }
-                    if peer.is_none() {
-                        self.take_plan_swaps();
-                    }
-                    if last_summary.elapsed() >= self.options.summary_interval {
+                    self.core.handle_timeout(stamp(Instant::now()));
+                    self.log_events();
+                    if last_summary.elapsed() >= interval {
                         last_summary = Instant::now();
+                        summary.fill_from(&self.core);
                         log_summary(&self.core, &summary);
                     }
                     continue;
@@ -508,34 +413,18 @@ impl Server {
             };
             let t0 = Instant::now();
             summary.received += 1;
-            let allowed = match self.options.controller {
-                ControllerFilter::Only(ip) => from.ip() == ip,
-                ControllerFilter::Any => true,
-            } && peer.is_none_or(|p| p == from);
-            if !allowed {
-                summary.foreign += 1;
-                if let Some(held) = log_foreign.ready(interval) {
-                    tracing::warn!(
-                        from = %from,
-                        session = ?peer,
-                        not_logged_before = held,
-                        total = summary.foreign,
-                        "datagram from a foreign address dropped (session untouched)"
-                    );
-                }
-                continue;
+            let handled = self.core.handle(stamp(t0), from, &buf[..n], &mut out);
+            if !matches!(handled, Handled::Foreign) {
+                on_datagram(Direction::FromController, from, &buf[..n], t0);
             }
-            on_datagram(Direction::FromController, from, &buf[..n], t0);
-            match self.core.handle(&buf[..n], &mut out) {
+            match handled {
                 Handled::Reply { output, .. } => {
-                    peer = Some(from);
-                    last_rx = t0;
                     if let Some(file) = &self.state
                         && let Some(snap) = self.core.snapshot()
                         && let Err(e) = file.write_all_at(&encode_state(&snap), 0)
                     {
                         summary.state_write_errors += 1;
-                        if let Some(held) = log_state.ready(interval) {
+                        if let Some(held) = logs.state.ready(interval) {
                             tracing::warn!(error = %e, not_logged_before = held, "state file write failed");
                         }
                     }
@@ -552,15 +441,20 @@ impl Server {
                         Err(_) => summary.send_errors += 1,
                     }
                 }
-                Handled::NoReplyExpected { .. } => {
-                    peer = Some(from);
-                    last_rx = t0;
+                Handled::NoReplyExpected { .. } => {}
+                Handled::Foreign => {
+                    if let Some(held) = logs.foreign.ready(interval) {
+                        tracing::warn!(
+                            from = %from,
+                            session = ?self.core.peer(),
+                            not_logged_before = held,
+                            total = self.core.counters().foreign,
+                            "datagram from a foreign address dropped (session untouched)"
+                        );
+                    }
                 }
                 Handled::Ignored { ipoc, reason } => {
-                    peer = Some(from);
-                    last_rx = t0;
-                    summary.ignored += 1;
-                    if let Some(held) = log_ignored.ready(interval) {
+                    if let Some(held) = logs.ignored.ready(interval) {
                         let why = match reason {
                             Ignored::Stale => {
                                 "telegram older than the session's last one (reordered or late): not answered"
@@ -569,39 +463,39 @@ impl Server {
                                 "IPOC jump: not answered until the next telegram confirms a controller restart"
                             }
                         };
+                        let c = self.core.counters();
                         tracing::warn!(
                             ipoc,
                             not_logged_before = held,
-                            total = summary.ignored,
+                            total = c.ignored_stale + c.ignored_unconfirmed,
                             "{why}"
                         );
                     }
                 }
                 Handled::Rejected(e) => {
-                    summary.rejected += 1;
-                    if let Some(held) = log_rejected.ready(interval) {
+                    if let Some(held) = logs.rejected.ready(interval) {
                         tracing::warn!(
                             from = %from,
                             bytes = n,
                             error = %e,
                             not_logged_before = held,
-                            total = summary.rejected,
+                            total = self.core.counters().rejected,
                             "datagram rejected (no reply, session untouched)"
                         );
                     }
                 }
                 Handled::WriteFailed(e) => {
-                    summary.rejected += 1;
                     tracing::error!(error = %e, "reply could not be written (none sent)");
                 }
             }
-            if last_summary.elapsed() >= self.options.summary_interval {
+            self.log_events();
+            if last_summary.elapsed() >= interval {
                 last_summary = Instant::now();
+                summary.fill_from(&self.core);
                 log_summary(&self.core, &summary);
             }
         }
-        summary.core = *self.core.counters();
-        summary.engine = *self.core.engine().counters();
+        summary.fill_from(&self.core);
         summary.turnaround = if hist.is_empty() {
             Turnaround::default()
         } else {
@@ -616,21 +510,57 @@ impl Server {
         };
         Ok(summary)
     }
-}
 
-impl Server {
-    fn take_plan_swaps(&mut self) {
-        while let Ok(swap) = self.swaps_rx.try_recv() {
-            tracing::info!(
-                plan = swap.sha256(),
-                "new plan taken (no session active): it takes effect at the next session start"
-            );
-            self.core.set_pending_plan(swap);
+    fn log_events(&mut self) {
+        while let Some(event) = self.core.poll_event() {
+            match event {
+                CoreEvent::SessionTimedOut => tracing::info!(
+                    "session ended: no telegram for {:?} (resumed if the controller's next telegram continues it)",
+                    self.core.policy().session_timeout
+                ),
+                CoreEvent::PlanTaken => tracing::info!(
+                    plan = self.core.taken_plan_sha256().unwrap_or("?"),
+                    "new plan taken (no session active): it takes effect at the next session start"
+                ),
+            }
         }
     }
 }
 
-fn log_session_start(flags: &rsi_proto::engine::CycleFlags, core: &RsiCore, from: SocketAddr) {
+/// The rate-limited logs of the loop.
+#[derive(Debug)]
+struct Logs {
+    rejected: RateLimitedLog,
+    foreign: RateLimitedLog,
+    ignored: RateLimitedLog,
+    state: RateLimitedLog,
+}
+
+impl Default for Logs {
+    fn default() -> Self {
+        Self {
+            rejected: RateLimitedLog::new(),
+            foreign: RateLimitedLog::new(),
+            ignored: RateLimitedLog::new(),
+            state: RateLimitedLog::new(),
+        }
+    }
+}
+
+impl ServerSummary {
+    /// Takes the session core's counts.
+    fn fill_from(&mut self, core: &RsiCore) {
+        let c = *core.counters();
+        self.rejected = c.rejected + c.write_failures;
+        self.foreign = c.foreign;
+        self.ignored = c.ignored_stale + c.ignored_unconfirmed;
+        self.sessions_timed_out = c.sessions_timed_out;
+        self.core = c;
+        self.engine = *core.engine().counters();
+    }
+}
+
+fn log_session_start(flags: &rsi_proto::CycleFlags, core: &RsiCore, from: SocketAddr) {
     let e = core.engine().counters();
     if flags.resumed {
         tracing::info!(controller = %from, sessions = e.sessions, "session resumed: the correction ramps from the value the controller holds");

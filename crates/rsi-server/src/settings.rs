@@ -5,16 +5,13 @@ use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use plan::Axis;
+use rsi_proto::{
+    ControllerFilter, CoreConfig, CoreError, EngineConfig, Envelope, EthernetConfig, PeerPolicy,
+    PlanSwap, RsiCore,
+};
 use serde::Deserialize;
 
-use crate::server::{ControllerFilter, RealtimeOptions, ServerOptions};
-use rsi_proto::engine::{
-    AxisLimit, CorrectionMode, DEFAULT_MARGIN_DEG, DEFAULT_MARGIN_MM, DEFAULT_PER_CYCLE_DEG,
-    DEFAULT_PER_CYCLE_MM, DEFAULT_RAMP_IN_CYCLES, DEFAULT_RAMP_OUT_CYCLES,
-    DEFAULT_RESTART_GAP_CYCLES, EngineConfig,
-};
-use rsi_proto::session::CoreConfig;
+use crate::server::{RealtimeOptions, ServerOptions};
 
 /// Why the configuration file is unusable.
 #[derive(Debug, thiserror::Error)]
@@ -45,56 +42,6 @@ pub enum SettingsError {
         /// What was expected.
         problem: String,
     },
-}
-
-/// Per-axis override of the envelope (mm or degrees).
-#[derive(Debug, Clone, Copy, PartialEq, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct AxisOverride {
-    /// Largest |total correction|.
-    pub total: Option<f64>,
-    /// Largest change per cycle.
-    pub per_cycle: Option<f64>,
-}
-
-/// `[envelope]`.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct EnvelopeSettings {
-    /// `absolute` or `relative`.
-    pub mode: CorrectionMode,
-    /// Cycles of ramp-in at session start.
-    pub ramp_in_cycles: u32,
-    /// Cycles of ramp-out on stop.
-    pub ramp_out_cycles: u32,
-    /// A forward IPOC jump of more than this many steps is a controller restart.
-    pub restart_gap_cycles: u64,
-    /// Added to the plan's largest correction of a length axis for its total limit, mm.
-    pub margin_mm: f64,
-    /// Added to the plan's largest correction of an angle axis for its total limit, degrees.
-    pub margin_deg: f64,
-    /// Per-cycle limit of a length axis, mm.
-    pub per_cycle_mm: f64,
-    /// Per-cycle limit of an angle axis, degrees.
-    pub per_cycle_deg: f64,
-    /// Overrides per axis: `[envelope.limits.z]`.
-    pub limits: std::collections::BTreeMap<Axis, AxisOverride>,
-}
-
-impl Default for EnvelopeSettings {
-    fn default() -> Self {
-        Self {
-            mode: CorrectionMode::Absolute,
-            ramp_in_cycles: DEFAULT_RAMP_IN_CYCLES,
-            ramp_out_cycles: DEFAULT_RAMP_OUT_CYCLES,
-            restart_gap_cycles: DEFAULT_RESTART_GAP_CYCLES,
-            margin_mm: DEFAULT_MARGIN_MM,
-            margin_deg: DEFAULT_MARGIN_DEG,
-            per_cycle_mm: DEFAULT_PER_CYCLE_MM,
-            per_cycle_deg: DEFAULT_PER_CYCLE_DEG,
-            limits: Default::default(),
-        }
-    }
 }
 
 /// `[realtime]`.
@@ -139,7 +86,7 @@ pub struct ServeSettings {
     /// `[protocol]`: which elements are read and written.
     pub protocol: CoreConfig,
     /// `[envelope]`.
-    pub envelope: EnvelopeSettings,
+    pub envelope: Envelope,
     /// `[realtime]`.
     pub realtime: RealtimeSettings,
     /// pcapng file to record every datagram into (see the README).
@@ -161,10 +108,10 @@ impl Default for ServeSettings {
             controller: "any".into(),
             plan: None,
             ethernet_config: None,
-            session_timeout_ms: d.session_timeout.as_millis() as u64,
+            session_timeout_ms: rsi_proto::session::DEFAULT_SESSION_TIMEOUT.as_millis() as u64,
             summary_interval_s: d.summary_interval.as_secs(),
             protocol: CoreConfig::default(),
-            envelope: EnvelopeSettings::default(),
+            envelope: Envelope::default(),
             realtime: RealtimeSettings::default(),
             record: None,
             state_file: None,
@@ -227,11 +174,9 @@ impl ServeSettings {
     }
 
     /// The server loop's options.
-    pub fn server_options(&self) -> Result<ServerOptions, String> {
-        Ok(ServerOptions {
+    pub fn server_options(&self) -> ServerOptions {
+        ServerOptions {
             listen: self.listen,
-            controller: self.controller_filter()?,
-            session_timeout: Duration::from_millis(self.session_timeout_ms.max(1)),
             summary_interval: Duration::from_secs(self.summary_interval_s.max(1)),
             realtime: RealtimeOptions {
                 fifo_priority: self.realtime.fifo_priority,
@@ -239,49 +184,119 @@ impl ServeSettings {
                 cpu: self.realtime.cpu,
             },
             state_file: self.state_file.clone(),
+        }
+    }
+
+    /// Who the controller is and how long it may stay silent.
+    pub fn peer_policy(&self) -> Result<PeerPolicy, String> {
+        Ok(PeerPolicy {
+            controller: self.controller_filter()?,
+            session_timeout: Duration::from_millis(self.session_timeout_ms.max(1)),
         })
     }
 
-    /// A plan checked for a swap while serving: the envelope from these settings, the axes
-    /// against the controller's RECEIVE list (see [`rsi_proto::session::PlanSwap::prepare`]).
-    pub fn plan_swap(
-        &self,
-        ethernet: &rsi_proto::protocol::EthernetConfig,
-        plan: &plan::Plan,
-    ) -> Result<rsi_proto::session::PlanSwap, String> {
-        let engine = self.engine_config(plan)?;
-        rsi_proto::session::PlanSwap::prepare(ethernet, &self.protocol, plan, engine)
-            .map_err(|e| e.to_string())
+    /// The engine settings for a plan: limits derived from it by the `[envelope]` table.
+    pub fn engine_config(&self, plan: &plan::Plan) -> Result<EngineConfig, String> {
+        self.envelope.engine_config(plan)
     }
 
-    /// The engine settings for a plan: limits derived from it, then the file's values.
-    pub fn engine_config(&self, plan: &plan::Plan) -> Result<EngineConfig, String> {
-        let e = &self.envelope;
-        let mut cfg = EngineConfig::from_plan(plan);
-        cfg.mode = e.mode;
-        cfg.ramp_in_cycles = e.ramp_in_cycles;
-        cfg.ramp_out_cycles = e.ramp_out_cycles;
-        cfg.restart_gap_cycles = e.restart_gap_cycles;
-        for (axis, a) in &plan.axes {
-            let (margin, per_cycle) = if axis.is_angle() {
-                (e.margin_deg, e.per_cycle_deg)
-            } else {
-                (e.margin_mm, e.per_cycle_mm)
-            };
-            cfg.limits[axis.index()] = AxisLimit {
-                total: a.correction.max_abs() + margin,
-                per_cycle,
-            };
-        }
-        for (axis, o) in &e.limits {
-            let l = &mut cfg.limits[axis.index()];
-            if let Some(t) = o.total {
-                l.total = t;
-            }
-            if let Some(p) = o.per_cycle {
-                l.per_cycle = p;
-            }
-        }
-        cfg.validate().map(|()| cfg)
+    /// A plan checked for a swap while serving: the envelope from these settings, the axes
+    /// against the controller's RECEIVE list (see [`PlanSwap::prepare`]).
+    pub fn plan_swap(
+        &self,
+        ethernet: &EthernetConfig,
+        plan: &plan::Plan,
+    ) -> Result<PlanSwap, String> {
+        let engine = self.engine_config(plan)?;
+        PlanSwap::prepare(ethernet, &self.protocol, plan, engine).map_err(|e| e.to_string())
     }
+
+    /// The session core for a plan and a controller config: the one place where serve,
+    /// replay and the experiment assemble it (engine limits from `[envelope]`, the elements
+    /// of `[protocol]`, the peer policy), so that a replay builds the core serve ran.
+    pub fn session_core(
+        &self,
+        plan: &plan::Plan,
+        ethernet: EthernetConfig,
+    ) -> Result<RsiCore, SessionError> {
+        let engine = self.engine_config(plan).map_err(SessionError::Envelope)?;
+        let policy = self.peer_policy().map_err(SessionError::Controller)?;
+        Ok(RsiCore::new(
+            ethernet,
+            plan::PlanEvaluator::new(plan),
+            engine,
+            self.protocol.clone(),
+        )?
+        .with_policy(policy))
+    }
+
+    /// Loads what the settings name (the plan file, else the paper's plan; the Ethernet
+    /// config, else the embedded default) and builds the session core from them.
+    pub fn load_session(&self) -> Result<Session, SessionError> {
+        let plan = match &self.plan {
+            Some(p) => plan::Plan::load(p)?,
+            None => plan::paper_plan(),
+        };
+        let (ethernet, ethernet_sha256) = match &self.ethernet_config {
+            Some(p) => {
+                let text = std::fs::read_to_string(p).map_err(|source| {
+                    rsi_proto::protocol::ConfigError::Io {
+                        path: p.clone(),
+                        source,
+                    }
+                })?;
+                (
+                    EthernetConfig::from_xml(&text, &p.display().to_string())?,
+                    plan::file::sha256_hex(text.as_bytes()),
+                )
+            }
+            None => (
+                EthernetConfig::default_imfree(),
+                plan::file::sha256_hex(rsi_proto::protocol::DEFAULT_ETHERNET_CONFIG_XML.as_bytes()),
+            ),
+        };
+        let core = self.session_core(&plan, ethernet.clone())?;
+        Ok(Session {
+            plan_sha256: plan.sha256(),
+            plan,
+            ethernet,
+            ethernet_sha256,
+            core,
+        })
+    }
+}
+
+/// A session core with what it was built from (see [`ServeSettings::load_session`]).
+#[derive(Debug, Clone)]
+pub struct Session {
+    /// The session core.
+    pub core: RsiCore,
+    /// The plan.
+    pub plan: plan::Plan,
+    /// Its fingerprint (SHA-256 of its JSON).
+    pub plan_sha256: String,
+    /// The controller's config.
+    pub ethernet: EthernetConfig,
+    /// SHA-256 of the config's text.
+    pub ethernet_sha256: String,
+}
+
+/// Why a session core cannot be built from the settings.
+#[derive(Debug, thiserror::Error)]
+pub enum SessionError {
+    /// The plan file.
+    #[error(transparent)]
+    Plan(#[from] plan::PlanFileError),
+    /// The Ethernet config is invalid.
+    #[error(transparent)]
+    Ethernet(#[from] rsi_proto::protocol::ConfigError),
+    /// The envelope.
+    #[error("envelope: {0}")]
+    Envelope(String),
+    /// The controller filter.
+    #[error("controller: {0}")]
+    Controller(String),
+    /// The controller's config cannot carry the plan.
+    #[error(transparent)]
+    Core(#[from] CoreError),
 }

@@ -28,8 +28,13 @@ fn run(compensate: bool, error: f64) -> sim_robot::RunSummary {
     let mut sim = Simulation::new(cfg).unwrap();
     let mut tx = Vec::new();
     let mut rx = Vec::new();
+    let controller = "192.168.1.10:49001".parse().unwrap();
+    let mut k = 0u64;
     while sim.next_telegram(&mut tx).is_some() {
-        let reply = match core.handle(&tx, &mut rx) {
+        // The simulation's clock: one 12 ms cycle a telegram.
+        let now = rsi_proto::Timestamp::from_nanos(12_000_000 * k);
+        k += 1;
+        let reply = match core.handle(now, controller, &tx, &mut rx) {
             Handled::Reply { .. } => Some(rx.as_slice()),
             _ => None,
         };

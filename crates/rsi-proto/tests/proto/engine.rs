@@ -1,26 +1,68 @@
-//! The correction engine's envelope, on its own (no sockets).
+//! The correction engine's envelope, driven by an IPOC tracker as the session core drives it
+//! (no codec, no sockets).
 
-// Six-axis arrays are compared index by index.
-#![allow(clippy::needless_range_loop)]
-
-use plan::{Axis, PlanEvaluator};
+use plan::{Axis, PerAxis, PlanEvaluator};
 use proptest::prelude::*;
-use rsi_proto::engine::{CorrectionMode, CycleInput, Engine, EngineConfig};
+use rsi_proto::engine::{CorrectionMode, CycleInput, CycleOutput, Engine, EngineConfig};
+use rsi_proto::ipoc::{IpocTracker, IpocVerdict};
 
-fn engine(mode: CorrectionMode) -> (Engine, EngineConfig, PlanEvaluator) {
+/// An engine with the tracker that judges each telegram's IPOC before it.
+struct Driven {
+    engine: Engine,
+    ipoc: IpocTracker,
+}
+
+impl Driven {
+    /// The answer to a telegram, or `None` when the tracker says not to answer it.
+    fn try_step(&mut self, ipoc: u64, input: &CycleInput) -> Option<CycleOutput> {
+        match self.ipoc.observe(ipoc) {
+            IpocVerdict::Answer(c) => Some(self.engine.step(input, c)),
+            IpocVerdict::Ignore(_) => None,
+        }
+    }
+
+    fn step(&mut self, input: &At) -> CycleOutput {
+        self.try_step(input.0, &input.1)
+            .unwrap_or_else(|| panic!("IPOC {} not answered", input.0))
+    }
+}
+
+impl std::ops::Deref for Driven {
+    type Target = Engine;
+    fn deref(&self) -> &Engine {
+        &self.engine
+    }
+}
+
+impl std::ops::DerefMut for Driven {
+    fn deref_mut(&mut self) -> &mut Engine {
+        &mut self.engine
+    }
+}
+
+fn engine(mode: CorrectionMode) -> (Driven, EngineConfig, PlanEvaluator) {
     let plan = plan::paper_plan();
     let mut cfg = EngineConfig::from_plan(&plan);
     cfg.mode = mode;
     let eval = PlanEvaluator::new(&plan);
-    (Engine::new(eval.clone(), cfg.clone()), cfg, eval)
+    let driven = Driven {
+        engine: Engine::new(eval.clone(), cfg.clone()),
+        ipoc: IpocTracker::new(cfg.restart_gap_cycles),
+    };
+    (driven, cfg, eval)
 }
 
-fn at(ipoc: u64, x: f64) -> CycleInput {
-    CycleInput {
+/// A telegram: IPOC and what the engine reads of it.
+struct At(u64, CycleInput);
+
+fn at(ipoc: u64, x: f64) -> At {
+    At(
         ipoc,
-        position: Some(x),
-        applied: None,
-    }
+        CycleInput {
+            position: Some(x),
+            ..CycleInput::default()
+        },
+    )
 }
 
 #[test]
@@ -28,8 +70,8 @@ fn ramp_in_from_zero_then_the_plan() {
     let (mut e, cfg, eval) = engine(CorrectionMode::Absolute);
     // At the start of the seam, where the weld starts (mid-seam the ramp is rate-limited).
     let x = 1522.5;
-    let want = eval.correction_at_x(x).values;
-    let z = Axis::Z.index();
+    let want = PerAxis::from(eval.correction_at_x(x).values);
+    let z = Axis::Z;
     let first = e.step(&at(1000, x));
     assert!(first.flags.new_session && first.flags.ramping_in);
     assert!(
@@ -40,16 +82,16 @@ fn ramp_in_from_zero_then_the_plan() {
     let mut last = first;
     for k in 1..300u64 {
         let out = e.step(&at(1000 + 4 * k, x));
-        for i in 0..6 {
+        for i in Axis::ALL {
             assert!((out.values[i] - last.values[i]).abs() <= cfg.limits[i].per_cycle + 1e-12);
         }
         last = out;
     }
-    for i in 0..6 {
+    for i in Axis::ALL {
         assert!((last.values[i] - want[i]).abs() < 1e-12, "axis {i}");
     }
     assert!(!last.flags.ramping_in);
-    assert_eq!(e.ipoc_step(), Some(4));
+    assert_eq!(e.ipoc.step(), Some(4));
     assert_eq!(e.counters().missed_cycles, 0);
 }
 
@@ -57,25 +99,27 @@ fn ramp_in_from_zero_then_the_plan() {
 fn outside_the_plan_clamps_to_the_end_and_bad_positions_hold() {
     let (mut e, _, eval) = engine(CorrectionMode::Absolute);
     let mut ipoc = 0;
-    let mut step = |e: &mut Engine, p: Option<f64>| {
+    let mut step = |e: &mut Driven, p: Option<f64>| {
         ipoc += 1;
-        e.step(&CycleInput {
+        e.step(&At(
             ipoc,
-            position: p,
-            applied: None,
-        })
+            CycleInput {
+                position: p,
+                ..CycleInput::default()
+            },
+        ))
     };
     for _ in 0..400 {
         step(&mut e, Some(800.0));
     }
-    let end = eval.correction_at_x(777.229).values;
+    let end = PerAxis::from(eval.correction_at_x(777.229).values);
     // Past the end (weld runs in -x): clamped to the end value, flagged.
     let mut out = step(&mut e, Some(700.0));
     for _ in 0..400 {
         out = step(&mut e, Some(700.0));
     }
     assert!(out.flags.out_of_range);
-    for i in 0..6 {
+    for i in Axis::ALL {
         assert!((out.values[i] - end[i]).abs() < 1e-9);
     }
     // NaN, infinity and a missing position hold the last good value.
@@ -103,13 +147,17 @@ fn restarts_and_gaps_follow_the_learned_ipoc_step() {
     // A duplicate repeats the answer.
     let dup = e.step(&at(ipoc, 1300.0));
     assert!(dup.flags.duplicate && dup.values == out.values);
-    // Backwards: a restart, from zero.
-    let back = e.step(&at(100, 1400.0));
+    // Backwards: a restart once the next telegram confirms it, from zero.
+    let a = at(100, 1400.0);
+    assert!(e.try_step(a.0, &a.1).is_none());
+    let back = e.step(&at(101, 1400.0));
     assert!(back.flags.restart && back.flags.new_session && back.flags.ramping_in);
-    assert!(back.values.iter().all(|v| v.abs() <= 0.1 + 1e-12));
+    assert!(back.values.all(|v| v.abs() <= 0.1 + 1e-12));
     // A big forward jump: a restart too.
-    e.step(&at(101, 1400.0));
-    let jump = e.step(&at(101 + 1000, 1400.0));
+    e.step(&at(102, 1400.0));
+    let a = at(102 + 1000, 1400.0);
+    assert!(e.try_step(a.0, &a.1).is_none());
+    let jump = e.step(&at(102 + 1001, 1400.0));
     assert!(jump.flags.restart);
     assert_eq!(e.counters().restarts, 2);
     assert_eq!(e.counters().sessions, 3);
@@ -126,13 +174,13 @@ fn stop_ramps_out_to_zero() {
     assert!(last.flags.stopping);
     for k in 301..700 {
         let out = e.step(&at(k, 1400.0));
-        for i in 0..6 {
+        for i in Axis::ALL {
             assert!((out.values[i] - last.values[i]).abs() <= cfg.limits[i].per_cycle + 1e-12);
         }
         last = out;
     }
     assert!(e.stopped());
-    assert!(last.values.iter().all(|v| *v == 0.0));
+    assert!(last.values.all(|v| *v == 0.0));
 }
 
 #[test]
@@ -145,22 +193,19 @@ fn a_jump_in_the_plan_is_rate_limited() {
     let out = e.step(&at(300, 1150.0));
     assert!(out.flags.limited_rate);
     let before = e.step(&at(301, 1150.0));
-    assert!(
-        before.values[Axis::Z.index()] - out.values[Axis::Z.index()]
-            <= cfg.limits[2].per_cycle + 1e-12
-    );
+    assert!(before.values[Axis::Z] - out.values[Axis::Z] <= cfg.limits[Axis::Z].per_cycle + 1e-12);
 }
 
 #[test]
 fn relative_mode_sends_increments_that_sum_to_the_absolute_correction() {
     let (mut abs, _, _) = engine(CorrectionMode::Absolute);
     let (mut rel, cfg, _) = engine(CorrectionMode::Relative);
-    let mut sum = [0.0; 6];
+    let mut sum = PerAxis::splat(0.0);
     for k in 0..600u64 {
         let x = 1500.0 - k as f64 * 0.5;
         let a = abs.step(&at(k, x));
         let r = rel.step(&at(k, x));
-        for i in 0..6 {
+        for i in Axis::ALL {
             assert!(r.values[i].abs() <= cfg.limits[i].per_cycle + 1e-12);
             sum[i] += r.values[i];
             assert!((sum[i] - a.values[i]).abs() < 1e-9, "cycle {k} axis {i}");
@@ -168,14 +213,17 @@ fn relative_mode_sends_increments_that_sum_to_the_absolute_correction() {
     }
     // When the controller reports what it applied, the increment closes the gap.
     let mut applied = sum;
-    applied[Axis::Y.index()] -= 0.05; // e.g. an increment was lost
-    let r = rel.step(&CycleInput {
-        ipoc: 600,
-        position: Some(1200.0),
-        applied: Some(applied),
-    });
+    applied[Axis::Y] -= 0.05; // e.g. an increment was lost
+    let r = rel.step(&At(
+        600,
+        CycleInput {
+            position: Some(1200.0),
+            applied: Some(applied),
+            delay: None,
+        },
+    ));
     let a = abs.step(&at(600, 1200.0));
-    let y = Axis::Y.index();
+    let y = Axis::Y;
     assert!((applied[y] + r.values[y] - a.values[y]).abs() < 1e-9);
 }
 
@@ -205,8 +253,8 @@ proptest! {
         let mode = if relative { CorrectionMode::Relative } else { CorrectionMode::Absolute };
         let (mut e, cfg, _) = engine(mode);
         let mut ipoc: u64 = 1_000_000;
-        let mut prev = [0.0f64; 6];
-        let mut applied = [0.0f64; 6];
+        let mut prev = PerAxis::splat(0.0f64);
+        let mut applied = PerAxis::splat(0.0f64);
         for (k, (kind, x, stop)) in inputs.into_iter().enumerate() {
             ipoc = match kind {
                 0..=200 => ipoc + 4,
@@ -217,9 +265,12 @@ proptest! {
                 _ => ipoc + 1,
             };
             if stop && k % 97 == 0 { e.request_stop(); }
-            let out = e.step(&CycleInput { ipoc, position: Some(x), applied: relative.then_some(applied) });
-            if out.flags.new_session { prev = [0.0; 6]; }
-            for i in 0..6 {
+            let input = CycleInput { position: Some(x), applied: relative.then_some(applied), delay: None };
+            // A telegram the tracker does not answer (stale, an unconfirmed jump) reaches no
+            // engine.
+            let Some(out) = e.try_step(ipoc, &input) else { continue };
+            if out.flags.new_session { prev = PerAxis::splat(0.0); }
+            for i in Axis::ALL {
                 let l = cfg.limits[i];
                 prop_assert!(out.values[i].is_finite() && out.total[i].is_finite());
                 prop_assert!(out.total[i].abs() <= l.total + 1e-9);
@@ -229,7 +280,7 @@ proptest! {
                 }
                 if relative {
                     prop_assert!(out.values[i].abs() <= l.per_cycle + 1e-9);
-                    if out.flags.new_session { applied = [0.0; 6]; }
+                    if out.flags.new_session { applied = PerAxis::splat(0.0); }
                     if !out.flags.duplicate { applied[i] += out.values[i]; }
                     prop_assert!(applied[i].abs() <= l.total + 1e-9);
                 }

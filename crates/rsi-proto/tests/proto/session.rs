@@ -6,10 +6,12 @@
 use std::sync::OnceLock;
 
 use plan::{Axis, PlanEvaluator};
-use rsi_proto::engine::{CycleInput, Engine, EngineConfig, SessionSnapshot};
+use rsi_proto::Timestamp;
+use rsi_proto::engine::EngineConfig;
+use rsi_proto::ipoc::{Continuity, IpocTracker, IpocVerdict};
 use rsi_proto::protocol::{EthernetConfig, Root};
 use rsi_proto::session::{CoreConfig, Handled, PlanSwap, RsiCore};
-use rsi_server::server::{STATE_RECORD_LEN, decode_state, encode_state};
+use rsi_proto::state::{STATE_RECORD_LEN, SessionSnapshot, decode_state, encode_state};
 
 fn plan(compensate: bool) -> &'static plan::Plan {
     static P: OnceLock<[plan::Plan; 2]> = OnceLock::new();
@@ -55,13 +57,19 @@ fn telegram(ipoc: u64, x: f64, delay: u64) -> Vec<u8> {
 
 fn reply(core: &mut RsiCore, t: &[u8]) -> rsi_proto::engine::CycleOutput {
     let mut out = Vec::new();
-    match core.handle(t, &mut out) {
+    match core.handle(Timestamp::ZERO, PEER, t, &mut out) {
         Handled::Reply { output, .. } => output,
         other => panic!("{other:?}"),
     }
 }
 
-const Z: usize = 2;
+const Z: Axis = Axis::Z;
+
+/// The controller's address.
+const PEER: std::net::SocketAddr = std::net::SocketAddr::new(
+    std::net::IpAddr::V4(std::net::Ipv4Addr::new(192, 168, 1, 10)),
+    49001,
+);
 
 fn z_limit() -> f64 {
     EngineConfig::from_plan(plan(true)).limits[Z].per_cycle
@@ -212,11 +220,11 @@ fn a_pending_plan_waits_for_a_new_session() {
     let eval_a = PlanEvaluator::new(plan(true));
     let eval_b = PlanEvaluator::new(b);
     let (a0, b0) = (
-        eval_a.correction_at_x(1522.5).values[Z],
-        eval_b.correction_at_x(1522.5).values[Z],
+        eval_a.correction_at_x(1522.5).values[Z.index()],
+        eval_b.correction_at_x(1522.5).values[Z.index()],
     );
     assert!((a0 - b0).abs() > 1.0);
-    c.set_pending_plan(swap);
+    c.offer_plan(swap);
     let mut ipoc = ipoc;
     let mut out = reply(&mut c, &telegram(ipoc, 1522.5, 0));
     assert!((out.total[Z] - a0).abs() < 1e-9 && !out.flags.plan_swapped);
@@ -233,7 +241,7 @@ fn a_pending_plan_waits_for_a_new_session() {
     // A new session (the controller restarted: confirmed on the second telegram).
     let mut o = Vec::new();
     assert!(matches!(
-        c.handle(&telegram(10, 1522.5, 0), &mut o),
+        c.handle(Timestamp::ZERO, PEER, &telegram(10, 1522.5, 0), &mut o),
         Handled::Ignored { .. }
     ));
     out = reply(&mut c, &telegram(22, 1522.5, 0));
@@ -255,23 +263,22 @@ fn a_pending_plan_waits_for_a_new_session() {
 /// them, the smaller step seen later replaces it, and the gaps are counted right.
 #[test]
 fn the_ipoc_step_is_learned_across_a_lost_telegram() {
-    let p = plan(true);
-    let mut e = Engine::new(PlanEvaluator::new(p), EngineConfig::from_plan(p));
-    let step = |e: &mut Engine, ipoc| {
-        e.step(&CycleInput {
-            ipoc,
-            position: Some(1500.0),
-            applied: None,
-        })
+    let mut t = IpocTracker::new(100);
+    let mut observe = |ipoc| match t.observe(ipoc) {
+        IpocVerdict::Answer(c) => (c, t.step()),
+        other => panic!("{ipoc}: {other:?}"),
     };
-    step(&mut e, 1000);
-    step(&mut e, 1024); // one lost in between
-    assert_eq!(e.ipoc_step(), Some(24));
-    step(&mut e, 1036);
-    assert_eq!(e.ipoc_step(), Some(12));
-    step(&mut e, 1060); // one lost
-    assert_eq!(e.counters().missed_cycles, 1);
-    assert_eq!(e.counters().restarts, 0);
+    observe(1000);
+    assert_eq!(observe(1024).1, Some(24)); // one lost in between
+    assert_eq!(
+        observe(1036),
+        (Continuity::Continues { missed: 0 }, Some(12))
+    );
+    // One lost: counted, not a restart.
+    assert_eq!(
+        observe(1060),
+        (Continuity::Continues { missed: 1 }, Some(12))
+    );
 }
 
 /// HOLDON=0: a missing reply sets the controller's value to zero; the server, told by the
@@ -297,6 +304,6 @@ fn with_holdon_0_a_lost_reply_restarts_from_zero() {
     assert!(out.total[Z].abs() <= z_limit() + 1e-12, "{}", out.total[Z]);
     assert!(
         c.snapshot()
-            .is_some_and(|s: SessionSnapshot| s.last_sent[Axis::Z.index()] == out.total[Z])
+            .is_some_and(|s: SessionSnapshot| s.last_sent[Axis::Z] == out.total[Z])
     );
 }

@@ -6,19 +6,33 @@
 //!
 //! The contents are fed to the session core in process; what needs a socket (oversized
 //! datagrams, a foreign address, a burst of 10,000 datagrams) goes over UDP on loopback to the
-//! server loop. The log lines are checked on the `fsw-rsi serve` process in
-//! tests/hostile_serve.rs at the workspace root.
+//! server loop (crates/rsi-server/tests/udp.rs). The log lines are checked on the
+//! `fsw-rsi serve` process in tests/hostile_serve.rs at the workspace root.
 
-use std::net::{SocketAddr, UdpSocket};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, OnceLock};
-use std::time::Duration;
+use std::net::SocketAddr;
+use std::sync::OnceLock;
 
-use plan::PlanEvaluator;
+use plan::{Axis, PerAxis, PlanEvaluator};
+use rsi_proto::Timestamp;
 use rsi_proto::engine::EngineConfig;
 use rsi_proto::protocol::{EthernetConfig, Malformed, Root, TelegramError};
 use rsi_proto::session::{CoreConfig, Handled, Ignored, RsiCore};
-use rsi_server::server::{ControllerFilter, RealtimeOptions, Server, ServerOptions, ServerSummary};
+
+/// The controller's address; every datagram of the catalogue comes from it, at time zero.
+const PEER: SocketAddr = SocketAddr::new(
+    std::net::IpAddr::V4(std::net::Ipv4Addr::new(192, 168, 1, 10)),
+    49001,
+);
+
+trait Feed {
+    fn feed(&mut self, datagram: &[u8], out: &mut Vec<u8>) -> Handled;
+}
+
+impl Feed for RsiCore {
+    fn feed(&mut self, datagram: &[u8], out: &mut Vec<u8>) -> Handled {
+        self.handle(Timestamp::ZERO, PEER, datagram, out)
+    }
+}
 
 fn paper_plan() -> &'static plan::Plan {
     static P: OnceLock<plan::Plan> = OnceLock::new();
@@ -68,14 +82,14 @@ fn x_at(k: u64) -> f64 {
 }
 
 /// A session after `WARM` good telegrams, ramped in; the last reply's totals.
-fn warm() -> (RsiCore, [f64; 6]) {
-    static W: OnceLock<(RsiCore, [f64; 6])> = OnceLock::new();
+fn warm() -> (RsiCore, PerAxis<f64>) {
+    static W: OnceLock<(RsiCore, PerAxis<f64>)> = OnceLock::new();
     W.get_or_init(|| {
         let mut core = new_core();
         let mut out = Vec::new();
-        let mut last = [0.0; 6];
+        let mut last = PerAxis::splat(0.0);
         for k in 0..WARM {
-            match core.handle(&telegram(IPOC0 + STEP * k, x_at(k)), &mut out) {
+            match core.feed(&telegram(IPOC0 + STEP * k, x_at(k)), &mut out) {
                 Handled::Reply { output, .. } => last = output.total,
                 other => panic!("warm-up telegram {k}: {other:?}"),
             }
@@ -90,9 +104,9 @@ fn next_good() -> Vec<u8> {
     telegram(IPOC0 + STEP * WARM, x_at(WARM))
 }
 
-fn check_envelope(total: &[f64; 6], prev: &[f64; 6], what: &str) {
+fn check_envelope(total: &PerAxis<f64>, prev: &PerAxis<f64>, what: &str) {
     let cfg = engine_config();
-    for i in 0..6 {
+    for i in Axis::ALL {
         let l = cfg.limits[i];
         assert!(total[i].is_finite(), "{what}: axis {i} not finite");
         assert!(
@@ -132,7 +146,7 @@ fn case(name: &str, datagram: &[u8], expect: Expect) {
     let (mut reference, _) = warm();
     let before = *core.counters();
     let mut out = Vec::new();
-    let handled = core.handle(datagram, &mut out);
+    let handled = core.feed(datagram, &mut out);
     let after = *core.counters();
     let answered = match (&expect, &handled) {
         (Expect::Rejected(is), Handled::Rejected(e)) => {
@@ -181,15 +195,15 @@ fn case(name: &str, datagram: &[u8], expect: Expect) {
     // The next good telegram.
     let mut got = Vec::new();
     let mut want = Vec::new();
-    let h = core.handle(&next_good(), &mut got);
-    let w = reference.handle(&next_good(), &mut want);
+    let h = core.feed(&next_good(), &mut got);
+    let w = reference.feed(&next_good(), &mut want);
     if answered {
         if let Handled::Reply { output, .. } = h {
             let Handled::Reply { output: o, .. } = w else {
                 panic!("{name}: the reference did not answer")
             };
             let _ = o;
-            assert!(output.total.iter().all(|v| v.is_finite()), "{name}");
+            assert!(output.total.is_finite(), "{name}");
         }
     } else {
         assert_eq!(h, w, "{name}: the session changed");
@@ -211,15 +225,15 @@ fn truncated_datagrams_are_rejected_and_change_nothing() {
         let (mut core, _) = warm();
         let (mut reference, _) = warm();
         let mut out = Vec::new();
-        let h = core.handle(&full[..len], &mut out);
+        let h = core.feed(&full[..len], &mut out);
         assert!(
             matches!(h, Handled::Rejected(_)),
             "prefix of {len} bytes: {h:?}"
         );
         let mut a = Vec::new();
         let mut b = Vec::new();
-        core.handle(&full, &mut a);
-        reference.handle(&full, &mut b);
+        core.feed(&full, &mut a);
+        reference.feed(&full, &mut b);
         assert_eq!(a, b, "prefix of {len} bytes changed the session");
     }
 }
@@ -486,8 +500,8 @@ fn the_same_telegram_twice_gets_the_same_reply() {
     let (mut core, _) = warm();
     let mut a = Vec::new();
     let mut b = Vec::new();
-    core.handle(&next_good(), &mut a);
-    let h = core.handle(&next_good(), &mut b);
+    core.feed(&next_good(), &mut a);
+    let h = core.feed(&next_good(), &mut b);
     assert_eq!(a, b);
     assert!(matches!(h, Handled::Reply { output, .. } if output.flags.duplicate));
     assert_eq!(core.engine().counters().duplicates, 1);
@@ -498,7 +512,7 @@ fn the_same_telegram_twice_gets_the_same_reply() {
 fn a_restart_is_confirmed_by_the_next_telegram() {
     let (mut core, _) = warm();
     let mut out = Vec::new();
-    let h = core.handle(&telegram(500, 1500.0), &mut out);
+    let h = core.feed(&telegram(500, 1500.0), &mut out);
     assert!(
         matches!(
             h,
@@ -509,206 +523,17 @@ fn a_restart_is_confirmed_by_the_next_telegram() {
         ),
         "{h:?}"
     );
-    let h = core.handle(&telegram(512, 1500.0), &mut out);
+    let h = core.feed(&telegram(512, 1500.0), &mut out);
     let Handled::Reply { output, .. } = h else {
         panic!("{h:?}")
     };
     assert!(output.flags.restart && output.flags.new_session);
-    check_envelope(&output.total, &[0.0; 6], "first reply after a restart");
+    check_envelope(
+        &output.total,
+        &PerAxis::splat(0.0),
+        "first reply after a restart",
+    );
     assert_eq!(core.engine().counters().restarts, 1);
 }
 
 // ---- Over UDP --------------------------------------------------------------------------
-
-struct Running {
-    addr: SocketAddr,
-    stop: Arc<AtomicBool>,
-    thread: std::thread::JoinHandle<ServerSummary>,
-}
-
-fn serve(controller: ControllerFilter) -> Running {
-    let server = Server::bind(
-        new_core(),
-        ServerOptions {
-            listen: "127.0.0.1:0".parse().unwrap(),
-            controller,
-            session_timeout: Duration::from_millis(500),
-            realtime: RealtimeOptions {
-                fifo_priority: 0,
-                lock_memory: false,
-                cpu: None,
-            },
-            ..ServerOptions::default()
-        },
-    )
-    .unwrap();
-    let addr = server.local_addr().unwrap();
-    let stop = Arc::new(AtomicBool::new(false));
-    let flag = stop.clone();
-    let thread = std::thread::spawn(move || server.run(&flag, |_, _, _, _| {}).unwrap());
-    Running { addr, stop, thread }
-}
-
-impl Running {
-    fn finish(self) -> ServerSummary {
-        self.stop.store(true, Ordering::Relaxed);
-        self.thread.join().unwrap()
-    }
-}
-
-fn socket() -> UdpSocket {
-    let s = UdpSocket::bind("127.0.0.1:0").unwrap();
-    s.set_read_timeout(Some(Duration::from_secs(2))).unwrap();
-    s
-}
-
-#[test]
-fn oversized_datagrams_up_to_64_kib() {
-    let server = serve(ControllerFilter::Any);
-    let s = socket();
-    let mut buf = vec![0u8; 65_536];
-    // The largest UDP payload over IPv4, valid: a telegram padded with unknown elements.
-    let good = String::from_utf8(telegram(IPOC0, 1500.0)).unwrap();
-    let pad_len = 65_507 - good.len();
-    let pad = format!("<Pad V=\"{}\"/>", "p".repeat(pad_len - 11));
-    let big = good.replacen("<IPOC>", &format!("{pad}<IPOC>"), 1);
-    assert_eq!(big.len(), 65_507);
-    s.send_to(big.as_bytes(), server.addr).unwrap();
-    let (n, _) = s
-        .recv_from(&mut buf)
-        .expect("a 64 KiB telegram is answered");
-    assert!(buf[..n].ends_with(format!("<IPOC>{IPOC0}</IPOC></Sen>").as_bytes()));
-    // 64 KiB of junk: no reply.
-    s.send_to(&vec![b'<'; 65_507], server.addr).unwrap();
-    s.set_read_timeout(Some(Duration::from_millis(300)))
-        .unwrap();
-    assert!(s.recv_from(&mut buf).is_err(), "junk is not answered");
-    // The session goes on.
-    s.send_to(&telegram(IPOC0 + STEP, 1499.5), server.addr)
-        .unwrap();
-    s.set_read_timeout(Some(Duration::from_secs(2))).unwrap();
-    s.recv_from(&mut buf)
-        .expect("the next telegram is answered");
-    let summary = server.finish();
-    assert_eq!(summary.received, 3);
-    assert_eq!(summary.replied, 2);
-    assert_eq!(summary.rejected, 1);
-}
-
-#[test]
-fn a_foreign_address_is_dropped_and_the_session_is_untouched() {
-    let server = serve(ControllerFilter::Any);
-    let controller = socket();
-    let intruder = socket();
-    intruder
-        .set_read_timeout(Some(Duration::from_millis(200)))
-        .unwrap();
-    let mut reference = new_core();
-    let mut buf = vec![0u8; 65_536];
-    let mut want = Vec::new();
-    for k in 0..50u64 {
-        let t = telegram(IPOC0 + STEP * k, x_at(k));
-        controller.send_to(&t, server.addr).unwrap();
-        let (n, _) = controller.recv_from(&mut buf).unwrap();
-        reference.handle(&t, &mut want);
-        assert_eq!(&buf[..n], &want[..], "cycle {k}");
-        // The intruder sends a telegram of its own (a far IPOC, another position).
-        intruder
-            .send_to(&telegram(7 + k, 900.0), server.addr)
-            .unwrap();
-        assert!(
-            intruder.recv_from(&mut buf).is_err(),
-            "no reply to the intruder"
-        );
-    }
-    let summary = server.finish();
-    assert_eq!(summary.foreign, 50);
-    assert_eq!(summary.replied, 50);
-    assert_eq!(summary.engine.sessions, 1);
-}
-
-/// 10,000 datagrams in about a second: the controller's telegrams at 10 kHz with junk,
-/// duplicates, reordered ones and an intruder's in between. Every reply is within the
-/// envelope, nothing reaches the intruder, and the counters add up.
-#[test]
-fn a_burst_of_ten_thousand_datagrams_in_a_second() {
-    let server = serve(ControllerFilter::Any);
-    let controller = socket();
-    let intruder = socket();
-    controller
-        .set_read_timeout(Some(Duration::from_millis(500)))
-        .unwrap();
-    let receiver = controller.try_clone().unwrap();
-    let collect = std::thread::spawn(move || {
-        let mut replies = Vec::new();
-        let mut buf = vec![0u8; 65_536];
-        while let Ok((n, _)) = receiver.recv_from(&mut buf) {
-            replies.push(buf[..n].to_vec());
-        }
-        replies
-    });
-    let start = std::time::Instant::now();
-    let mut sent_valid = 0u64;
-    let mut k = 0u64;
-    for i in 0..10_000u64 {
-        let (sock, bytes): (&UdpSocket, Vec<u8>) = match i % 5 {
-            0 | 1 => {
-                k += 1;
-                sent_valid += 1;
-                (&controller, telegram(IPOC0 + STEP * k, x_at(k)))
-            }
-            2 => (&controller, b"<Rob><RIst X=\"1\"/></Rob>".to_vec()),
-            3 => (
-                &controller,
-                telegram(IPOC0 + STEP * k.saturating_sub(2), x_at(k)),
-            ),
-            _ => (&intruder, telegram(IPOC0 + STEP * k, 800.0)),
-        };
-        sock.send_to(&bytes, server.addr).unwrap();
-        // 10 datagrams a millisecond.
-        if i % 10 == 9 {
-            let due = start + Duration::from_micros(100 * (i + 1));
-            if let Some(wait) = due.checked_duration_since(std::time::Instant::now()) {
-                std::thread::sleep(wait);
-            }
-        }
-    }
-    let replies = collect.join().unwrap();
-    let summary = server.finish();
-    // Every reply parses, echoes one of the controller's IPOCs, and the totals step within
-    // the per-cycle limit in the order they were sent.
-    let config = EthernetConfig::default_imfree();
-    let sen = config.receive_layout();
-    let mut v = sen.new_values();
-    let slots: Vec<_> = ["X", "Y", "Z", "A", "B", "C"]
-        .iter()
-        .map(|a| sen.slot(&format!("RKorr.{a}")).unwrap())
-        .collect();
-    let mut prev = [0.0f64; 6];
-    for r in &replies {
-        let t = sen.parse(r, Root::Sen, &mut v).unwrap();
-        assert!(t.ipoc > IPOC0 && t.ipoc <= IPOC0 + STEP * k);
-        let mut total = [0.0; 6];
-        for (i, s) in slots.iter().enumerate() {
-            total[i] = v.get(*s).unwrap();
-        }
-        // The wire has 4 decimals.
-        let cfg = engine_config();
-        for i in 0..6 {
-            assert!((total[i] - prev[i]).abs() <= cfg.limits[i].per_cycle + 1e-4);
-            assert!(total[i].abs() <= cfg.limits[i].total + 1e-4);
-        }
-        prev = total;
-    }
-    assert_eq!(summary.replied, replies.len() as u64);
-    assert!(summary.replied <= sent_valid + summary.engine.duplicates);
-    assert_eq!(
-        summary.received,
-        summary.replied + summary.rejected + summary.foreign + summary.ignored
-    );
-    assert!(summary.received <= 10_000);
-    // Loopback keeps most of them: the server saw and answered at least a part of the burst.
-    assert!(summary.replied > 1_000, "{summary}");
-    assert!(summary.foreign > 0 && summary.rejected > 0, "{summary}");
-    assert_eq!(summary.engine.sessions, 1, "{summary}");
-}

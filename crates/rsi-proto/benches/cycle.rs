@@ -41,11 +41,13 @@ fn cycle(c: &mut Criterion) {
     let telegrams = variants(10_000);
     let mut out = Vec::with_capacity(4096);
     let mut k = 0usize;
+    let peer: std::net::SocketAddr = "192.168.1.10:49001".parse().unwrap();
     c.bench_function("parse + evaluate + write (540-byte telegram)", |b| {
         b.iter(|| {
             let t = &telegrams[k % telegrams.len()];
             k += 1;
-            black_box(core.handle(black_box(t), &mut out));
+            let now = rsi_proto::Timestamp::from_nanos(4_000_000 * k as u64);
+            black_box(core.handle(now, peer, black_box(t), &mut out));
         })
     });
 }

@@ -1,0 +1,138 @@
+//! Zero heap allocation per cycle in steady state, under the binary's counting allocator
+//! (per-thread counts): parse the real 540-byte telegram and write the RKorr reply 10,000 times;
+//! and the whole per-cycle path (parse, engine with its envelope and Delay feedback, write)
+//! through `RsiCore::handle`.
+
+use std::path::Path;
+
+use rsi_proto::protocol::{EthernetConfig, Root};
+use rsi_proto::session::{CoreConfig, Handled, RsiCore};
+use rsi_proto::{EngineConfig, Timestamp};
+
+/// Allocations made by `f` on this thread (the binary's counting allocator, see main.rs).
+fn allocations(f: impl FnOnce()) -> u64 {
+    assert!(
+        test_alloc::installed(),
+        "the counting allocator is not installed"
+    );
+    test_alloc::allocations_in(f).1
+}
+
+const REAL: &[u8] = include_bytes!(concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../../testdata/rsi-configs/kuka-rsi_MathiasBalling/kr10_monitor_first.xml"
+));
+
+#[test]
+fn parse_and_write_allocate_nothing_after_warm_up() {
+    let config = EthernetConfig::load(
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../testdata/rsi-configs/fsw-rsi/kr10_monitor_ethernet.xml"),
+    )
+    .unwrap();
+    let (rob, sen) = (config.send_layout(), config.receive_layout());
+    let mut received = rob.new_values();
+    let mut reply = sen.new_values();
+    let x = rob.slot("RIst.X").unwrap();
+    let z = rob.slot("RIst.Z").unwrap();
+    let corrections: Vec<_> = [
+        "RKorr.X", "RKorr.Y", "RKorr.Z", "RKorr.A", "RKorr.B", "RKorr.C",
+    ]
+    .iter()
+    .map(|t| sen.slot(t).unwrap())
+    .collect();
+    let mut out = Vec::new();
+    let mut checksum = 0.0;
+    let mut ipocs = 0u64;
+    let mut cycle = |k: u64| {
+        let t = rob.parse(REAL, Root::Rob, &mut received).unwrap();
+        let (px, pz) = (received.get(x).unwrap(), received.get(z).unwrap());
+        for (i, slot) in corrections.iter().enumerate() {
+            // A value that changes every cycle, including negative ones and zeros.
+            let v = (px - pz) * 1e-3 * (i as f64 - 2.5) + (k % 7) as f64 * 0.1 - 0.3;
+            reply.set(*slot, v).unwrap();
+        }
+        sen.write(Root::Sen, config.sentype(), &reply, t.ipoc + k, &mut out, 4)
+            .unwrap();
+        checksum += out.len() as f64 + received.get(x).unwrap();
+        ipocs += t.ipoc;
+    };
+
+    // Warm-up: the output buffer reaches its size.
+    let warm_up = allocations(|| cycle(0));
+    let steady = allocations(|| {
+        for k in 1..=10_000 {
+            cycle(k);
+        }
+    });
+    assert_eq!(
+        steady, 0,
+        "allocations in 10,000 parse + write cycles after warm-up"
+    );
+    assert!(
+        warm_up > 0,
+        "the counter sees the first write's buffer allocation"
+    );
+    assert_eq!(ipocs, 3_312_758 * 10_001);
+    assert!(checksum > 0.0);
+    assert!(
+        std::str::from_utf8(&out)
+            .unwrap()
+            .ends_with("<IPOC>3322758</IPOC></Sen>")
+    );
+}
+
+const TELEGRAM: &str =
+    include_str!("../../../../testdata/rsi-configs/kuka-rsi_MathiasBalling/kr10_monitor_first.xml");
+
+const PEER: std::net::SocketAddr = std::net::SocketAddr::new(
+    std::net::IpAddr::V4(std::net::Ipv4Addr::new(192, 168, 1, 10)),
+    49001,
+);
+
+#[test]
+fn ten_thousand_cycles_of_the_session_core_without_allocation() {
+    let plan = plan::paper_plan();
+    let mut core = RsiCore::new(
+        EthernetConfig::default_imfree(),
+        plan::PlanEvaluator::new(&plan),
+        EngineConfig::from_plan(&plan),
+        CoreConfig::default(),
+    )
+    .unwrap();
+    // Telegrams prepared up front: IPOC +4 a cycle, x moving along the seam.
+    let telegrams: Vec<Vec<u8>> = (0..10_100u64)
+        .map(|k| {
+            TELEGRAM
+                .replace(
+                    "<IPOC>3312758</IPOC>",
+                    &format!("<IPOC>{}</IPOC>", 3_312_758 + 4 * k),
+                )
+                .replace(
+                    "X=\"392.5202\"",
+                    &format!("X=\"{:.4}\"", 1500.0 - 0.05 * k as f64),
+                )
+                .into_bytes()
+        })
+        .collect();
+    let mut out = Vec::with_capacity(4096);
+    for (k, t) in telegrams[..100].iter().enumerate() {
+        let now = Timestamp::from_nanos(4_000_000 * k as u64);
+        assert!(matches!(
+            core.handle(now, PEER, t, &mut out),
+            Handled::Reply { .. }
+        ));
+    }
+    let mut replies = 0;
+    let allocations = allocations(|| {
+        for (k, t) in telegrams[100..].iter().enumerate() {
+            // 4 ms apart, as the IPOCs say.
+            let now = Timestamp::from_nanos(4_000_000 * (100 + k as u64));
+            if let Handled::Reply { .. } = core.handle(now, PEER, t, &mut out) {
+                replies += 1;
+            }
+        }
+    });
+    assert_eq!(replies, 10_000);
+    assert_eq!(allocations, 0, "{allocations} allocations in 10,000 cycles");
+}

@@ -1,0 +1,253 @@
+//! The hostile inputs that need a socket (issue 6): oversized datagrams up to 64 KiB, a foreign
+//! address, a burst of 10,000 datagrams, over UDP on loopback to the server loop. The contents
+//! are checked on the session core in process (crates/rsi-proto/tests/proto/hostile.rs).
+
+use std::net::{SocketAddr, UdpSocket};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, OnceLock};
+use std::time::Duration;
+
+use plan::{Axis, PlanEvaluator};
+use rsi_proto::engine::EngineConfig;
+use rsi_proto::protocol::{EthernetConfig, Root};
+use rsi_proto::session::{CoreConfig, RsiCore};
+use rsi_proto::{ControllerFilter, PeerPolicy, Timestamp};
+use rsi_server::server::{RealtimeOptions, Server, ServerOptions, ServerSummary};
+
+fn paper_plan() -> &'static plan::Plan {
+    static P: OnceLock<plan::Plan> = OnceLock::new();
+    P.get_or_init(plan::paper_plan)
+}
+
+fn engine_config() -> EngineConfig {
+    EngineConfig::from_plan(paper_plan())
+}
+
+fn new_core() -> RsiCore {
+    RsiCore::new(
+        EthernetConfig::default_imfree(),
+        PlanEvaluator::new(paper_plan()),
+        engine_config(),
+        CoreConfig::default(),
+    )
+    .unwrap()
+}
+
+const IPOC0: u64 = 1_000_000;
+const STEP: u64 = 12;
+
+/// A `<Rob>` telegram of the default config with RIst X = `x`, the other values zero.
+fn telegram(ipoc: u64, x: f64) -> Vec<u8> {
+    let config = EthernetConfig::default_imfree();
+    let layout = config.send_layout();
+    let mut v = layout.new_values();
+    v.fill_missing_with_zero();
+    v.set(layout.slot("RIst.X").unwrap(), x).unwrap();
+    let mut out = Vec::new();
+    layout
+        .write(Root::Rob, "KUKA", &v, ipoc, &mut out, 4)
+        .unwrap();
+    out
+}
+
+fn x_at(k: u64) -> f64 {
+    1500.0 - 0.5 * k as f64
+}
+
+// ---- Over UDP --------------------------------------------------------------------------
+
+struct Running {
+    addr: SocketAddr,
+    stop: Arc<AtomicBool>,
+    thread: std::thread::JoinHandle<ServerSummary>,
+}
+
+fn serve(controller: ControllerFilter) -> Running {
+    let core = new_core().with_policy(PeerPolicy {
+        controller,
+        session_timeout: Duration::from_millis(500),
+    });
+    let server = Server::bind(
+        core,
+        ServerOptions {
+            listen: "127.0.0.1:0".parse().unwrap(),
+            realtime: RealtimeOptions {
+                fifo_priority: 0,
+                lock_memory: false,
+                cpu: None,
+            },
+            ..ServerOptions::default()
+        },
+    )
+    .unwrap();
+    let addr = server.local_addr().unwrap();
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    let thread = std::thread::spawn(move || server.run(&flag, |_, _, _, _| {}).unwrap());
+    Running { addr, stop, thread }
+}
+
+impl Running {
+    fn finish(self) -> ServerSummary {
+        self.stop.store(true, Ordering::Relaxed);
+        self.thread.join().unwrap()
+    }
+}
+
+fn socket() -> UdpSocket {
+    let s = UdpSocket::bind("127.0.0.1:0").unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(2))).unwrap();
+    s
+}
+
+#[test]
+fn oversized_datagrams_up_to_64_kib() {
+    let server = serve(ControllerFilter::Any);
+    let s = socket();
+    let mut buf = vec![0u8; 65_536];
+    // The largest UDP payload over IPv4, valid: a telegram padded with unknown elements.
+    let good = String::from_utf8(telegram(IPOC0, 1500.0)).unwrap();
+    let pad_len = 65_507 - good.len();
+    let pad = format!("<Pad V=\"{}\"/>", "p".repeat(pad_len - 11));
+    let big = good.replacen("<IPOC>", &format!("{pad}<IPOC>"), 1);
+    assert_eq!(big.len(), 65_507);
+    s.send_to(big.as_bytes(), server.addr).unwrap();
+    let (n, _) = s
+        .recv_from(&mut buf)
+        .expect("a 64 KiB telegram is answered");
+    assert!(buf[..n].ends_with(format!("<IPOC>{IPOC0}</IPOC></Sen>").as_bytes()));
+    // 64 KiB of junk: no reply.
+    s.send_to(&vec![b'<'; 65_507], server.addr).unwrap();
+    s.set_read_timeout(Some(Duration::from_millis(300)))
+        .unwrap();
+    assert!(s.recv_from(&mut buf).is_err(), "junk is not answered");
+    // The session goes on.
+    s.send_to(&telegram(IPOC0 + STEP, 1499.5), server.addr)
+        .unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(2))).unwrap();
+    s.recv_from(&mut buf)
+        .expect("the next telegram is answered");
+    let summary = server.finish();
+    assert_eq!(summary.received, 3);
+    assert_eq!(summary.replied, 2);
+    assert_eq!(summary.rejected, 1);
+}
+
+#[test]
+fn a_foreign_address_is_dropped_and_the_session_is_untouched() {
+    let server = serve(ControllerFilter::Any);
+    let controller = socket();
+    let intruder = socket();
+    intruder
+        .set_read_timeout(Some(Duration::from_millis(200)))
+        .unwrap();
+    let mut reference = new_core();
+    let mut buf = vec![0u8; 65_536];
+    let mut want = Vec::new();
+    for k in 0..50u64 {
+        let t = telegram(IPOC0 + STEP * k, x_at(k));
+        controller.send_to(&t, server.addr).unwrap();
+        let (n, _) = controller.recv_from(&mut buf).unwrap();
+        let from = controller.local_addr().unwrap();
+        reference.handle(Timestamp::ZERO, from, &t, &mut want);
+        assert_eq!(&buf[..n], &want[..], "cycle {k}");
+        // The intruder sends a telegram of its own (a far IPOC, another position).
+        intruder
+            .send_to(&telegram(7 + k, 900.0), server.addr)
+            .unwrap();
+        assert!(
+            intruder.recv_from(&mut buf).is_err(),
+            "no reply to the intruder"
+        );
+    }
+    let summary = server.finish();
+    assert_eq!(summary.foreign, 50);
+    assert_eq!(summary.replied, 50);
+    assert_eq!(summary.engine.sessions, 1);
+}
+
+/// 10,000 datagrams in about a second: the controller's telegrams at 10 kHz with junk,
+/// duplicates, reordered ones and an intruder's in between. Every reply is within the
+/// envelope, nothing reaches the intruder, and the counters add up.
+#[test]
+fn a_burst_of_ten_thousand_datagrams_in_a_second() {
+    let server = serve(ControllerFilter::Any);
+    let controller = socket();
+    let intruder = socket();
+    controller
+        .set_read_timeout(Some(Duration::from_millis(500)))
+        .unwrap();
+    let receiver = controller.try_clone().unwrap();
+    let collect = std::thread::spawn(move || {
+        let mut replies = Vec::new();
+        let mut buf = vec![0u8; 65_536];
+        while let Ok((n, _)) = receiver.recv_from(&mut buf) {
+            replies.push(buf[..n].to_vec());
+        }
+        replies
+    });
+    let start = std::time::Instant::now();
+    let mut sent_valid = 0u64;
+    let mut k = 0u64;
+    for i in 0..10_000u64 {
+        let (sock, bytes): (&UdpSocket, Vec<u8>) = match i % 5 {
+            0 | 1 => {
+                k += 1;
+                sent_valid += 1;
+                (&controller, telegram(IPOC0 + STEP * k, x_at(k)))
+            }
+            2 => (&controller, b"<Rob><RIst X=\"1\"/></Rob>".to_vec()),
+            3 => (
+                &controller,
+                telegram(IPOC0 + STEP * k.saturating_sub(2), x_at(k)),
+            ),
+            _ => (&intruder, telegram(IPOC0 + STEP * k, 800.0)),
+        };
+        sock.send_to(&bytes, server.addr).unwrap();
+        // 10 datagrams a millisecond.
+        if i % 10 == 9 {
+            let due = start + Duration::from_micros(100 * (i + 1));
+            if let Some(wait) = due.checked_duration_since(std::time::Instant::now()) {
+                std::thread::sleep(wait);
+            }
+        }
+    }
+    let replies = collect.join().unwrap();
+    let summary = server.finish();
+    // Every reply parses, echoes one of the controller's IPOCs, and the totals step within
+    // the per-cycle limit in the order they were sent.
+    let config = EthernetConfig::default_imfree();
+    let sen = config.receive_layout();
+    let mut v = sen.new_values();
+    let slots: Vec<_> = ["X", "Y", "Z", "A", "B", "C"]
+        .iter()
+        .map(|a| sen.slot(&format!("RKorr.{a}")).unwrap())
+        .collect();
+    let mut prev = plan::PerAxis::splat(0.0f64);
+    for r in &replies {
+        let t = sen.parse(r, Root::Sen, &mut v).unwrap();
+        assert!(t.ipoc > IPOC0 && t.ipoc <= IPOC0 + STEP * k);
+        let mut total = plan::PerAxis::splat(0.0);
+        for (i, s) in slots.iter().enumerate() {
+            total[Axis::ALL[i]] = v.get(*s).unwrap();
+        }
+        // The wire has 4 decimals.
+        let cfg = engine_config();
+        for i in Axis::ALL {
+            assert!((total[i] - prev[i]).abs() <= cfg.limits[i].per_cycle + 1e-4);
+            assert!(total[i].abs() <= cfg.limits[i].total + 1e-4);
+        }
+        prev = total;
+    }
+    assert_eq!(summary.replied, replies.len() as u64);
+    assert!(summary.replied <= sent_valid + summary.engine.duplicates);
+    assert_eq!(
+        summary.received,
+        summary.replied + summary.rejected + summary.foreign + summary.ignored
+    );
+    assert!(summary.received <= 10_000);
+    // Loopback keeps most of them: the server saw and answered at least a part of the burst.
+    assert!(summary.replied > 1_000, "{summary}");
+    assert!(summary.foreign > 0 && summary.rejected > 0, "{summary}");
+    assert_eq!(summary.engine.sessions, 1, "{summary}");
+}
