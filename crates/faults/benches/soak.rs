@@ -169,7 +169,7 @@ fn main() {
         if controller.broke_off().is_some() {
             break;
         }
-        let c = controller.correction();
+        let c = controller.correction().into_array();
         let restarted = controller.counters().restarts != restarts_seen;
         restarts_seen = controller.counters().restarts;
         for i in 0..6 {

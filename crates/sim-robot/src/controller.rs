@@ -16,6 +16,7 @@
 //! back to `ipoc_start`, the correction and the Delay count restart at zero.
 
 use deflection::{Joints, KukaPose};
+use plan::{Axis, PerAxis};
 use rsi_proto::engine::CorrectionMode;
 use rsi_proto::protocol::{EthernetConfig, Root, SlotId, Values};
 
@@ -31,7 +32,7 @@ pub struct ControllerSettings {
     /// The RECEIVE element carrying the Cartesian correction (X..C attributes).
     pub correction: String,
     /// The controller's own limit on |total correction| per axis x, y, z (mm), A, B, C (deg).
-    pub limits: [f64; 6],
+    pub limits: PerAxis<f64>,
     /// Rejected replies in a row tolerated before breaking off (the ETHERNET object's Timeout).
     pub timeout_budget: u32,
     /// Fault injection: before the telegram with this index (0-based count of telegrams
@@ -47,7 +48,7 @@ impl Default for ControllerSettings {
             ipoc_step: 12,
             mode: CorrectionMode::Absolute,
             correction: "RKorr".into(),
-            limits: [100.0, 100.0, 100.0, 10.0, 10.0, 10.0],
+            limits: PerAxis::new([100.0, 100.0, 100.0, 10.0, 10.0, 10.0]),
             timeout_budget: 100,
             restart_at_cycles: Vec::new(),
         }
@@ -114,15 +115,15 @@ pub struct KukaController {
     sen: Values,
     ipoc: u64,
     started: bool,
-    correction_slots: [Option<SlotId>; 6],
+    correction_slots: PerAxis<Option<SlotId>>,
     /// SEND slots: RIst, RSol, AIPos, ASPos (6 each) and Delay.D.
     report_slots: [[Option<SlotId>; 6]; 4],
     delay_slot: Option<SlotId>,
     estr: Option<SlotId>,
     /// Last accepted value of each correction slot.
-    last_values: [f64; 6],
-    hold_on: [bool; 6],
-    total: [f64; 6],
+    last_values: PerAxis<f64>,
+    hold_on: PerAxis<bool>,
+    total: PerAxis<f64>,
     consecutive_rejected: u32,
     delay: u64,
     broke_off: Option<String>,
@@ -137,14 +138,11 @@ impl KukaController {
         let rob = ethernet.send_layout().new_values();
         let sen = ethernet.receive_layout().new_values();
         let receive = ethernet.receive_layout();
-        let mut correction_slots = [None; 6];
-        let mut hold_on = [false; 6];
-        for (i, a) in POSE_ATTRS.iter().enumerate() {
-            correction_slots[i] = receive.slot(&format!("{}.{a}", settings.correction));
-            if let Some(s) = correction_slots[i] {
-                hold_on[i] = receive.slot_def(s).is_some_and(|d| d.hold_on);
-            }
-        }
+        let correction_slots = PerAxis::from_fn(|axis| {
+            receive.slot(&format!("{}.{}", settings.correction, axis.attribute()))
+        });
+        let hold_on = correction_slots
+            .map(|slot| slot.is_some_and(|s| receive.slot_def(s).is_some_and(|d| d.hold_on)));
         let estr = receive.slot("EStr");
         let send = ethernet.send_layout();
         let mut report_slots = [[None; 6]; 4];
@@ -166,9 +164,9 @@ impl KukaController {
             started: false,
             correction_slots,
             estr,
-            last_values: [0.0; 6],
+            last_values: PerAxis::splat(0.0),
             hold_on,
-            total: [0.0; 6],
+            total: PerAxis::splat(0.0),
             consecutive_rejected: 0,
             delay: 0,
             broke_off: None,
@@ -187,7 +185,7 @@ impl KukaController {
     }
 
     /// The total correction applied (base frame; mm, degrees).
-    pub fn correction(&self) -> [f64; 6] {
+    pub fn correction(&self) -> PerAxis<f64> {
         self.total
     }
 
@@ -242,8 +240,8 @@ impl KukaController {
     pub fn restart(&mut self) {
         self.ipoc = self.settings.ipoc_start;
         self.started = false;
-        self.last_values = [0.0; 6];
-        self.total = [0.0; 6];
+        self.last_values = PerAxis::splat(0.0);
+        self.total = PerAxis::splat(0.0);
         self.consecutive_rejected = 0;
         self.delay = 0;
         self.counters.restarts += 1;
@@ -279,15 +277,14 @@ impl KukaController {
                 }
             }
         };
-        let mut values = [0.0; 6];
+        let values;
         if verdict == Verdict::Accepted {
             self.counters.accepted += 1;
             self.consecutive_rejected = 0;
-            for i in 0..6 {
-                if let Some(s) = self.correction_slots[i] {
-                    values[i] = self.sen.get(s).unwrap_or(0.0);
-                }
-            }
+            let sen = &self.sen;
+            values = self
+                .correction_slots
+                .map(|slot| slot.and_then(|s| sen.get(s)).unwrap_or(0.0));
             self.last_values = values;
         } else {
             self.counters.rejected += 1;
@@ -302,13 +299,9 @@ impl KukaController {
                 Verdict::Accepted => {}
             }
             self.consecutive_rejected += 1;
-            for i in 0..6 {
-                values[i] = if self.hold_on[i] {
-                    self.last_values[i]
-                } else {
-                    0.0
-                };
-            }
+            values = self
+                .last_values
+                .zip_map(self.hold_on, |v, hold| if hold { v } else { 0.0 });
             if self.consecutive_rejected > self.settings.timeout_budget && self.broke_off.is_none()
             {
                 self.broke_off = Some(format!(
@@ -318,7 +311,7 @@ impl KukaController {
             }
         }
         let mut limited = false;
-        for i in 0..6 {
+        for i in Axis::ALL {
             let lim = self.settings.limits[i];
             let next = match self.settings.mode {
                 CorrectionMode::Absolute => values[i],

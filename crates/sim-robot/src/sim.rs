@@ -269,7 +269,7 @@ impl Simulation {
         let t = self.cycle as f64 * self.config.cycle_s;
         let (phase, setpoint, s) = self.config.program.at(t, self.length_mm);
         let (a, b) = (self.start.to_array(), self.end.to_array());
-        let corr = self.controller.correction();
+        let corr = self.controller.correction().into_array();
         let mut cmd = [0.0; 6];
         for i in 0..6 {
             cmd[i] = a[i] + s * (b[i] - a[i]) + corr[i];
