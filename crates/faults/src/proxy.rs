@@ -9,22 +9,19 @@
 //!   for [`StallConfig::duration`]; what arrives meanwhile is queued and forwarded, in order,
 //!   when the stall ends.
 //!
-//! Every decision is drawn from a ChaCha8 generator seeded with [`FaultConfig::seed`], one
-//! stream per direction and a fixed number of draws per datagram: the same seed and the same
-//! datagram sequence give the same faults, whatever the timing. Counters say what was done
-//! ([`ProxyCounters`]); tests compare them with what the controller and the server counted.
-//!
-//! Wall-clock time only enters through the stall duration and the reorder hold limit.
+//! The decisions are the sans-IO [`FaultModel`]'s (seeded, time passed in); this module is the
+//! socket shell around it. Counters say what was done ([`ProxyCounters`]); tests compare them
+//! with what the controller and the server counted.
 
-use std::collections::VecDeque;
 use std::net::{SocketAddr, UdpSocket};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
+use rsi_proto::Timestamp;
+
+use crate::model::{FaultModel, Way};
 
 /// A stall of the link.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
@@ -180,65 +177,32 @@ impl std::fmt::Display for ProxyCounters {
     }
 }
 
-#[derive(Debug, Default)]
-struct WayStats {
-    received: AtomicU64,
-    forwarded: AtomicU64,
-    dropped: AtomicU64,
-    duplicated: AtomicU64,
-    reordered: AtomicU64,
-    reorder_timeouts: AtomicU64,
-    stalled: AtomicU64,
-    pending_at_stop: AtomicU64,
-    send_errors: AtomicU64,
-}
-
-impl WayStats {
-    fn snapshot(&self) -> WayCounters {
-        let g = |a: &AtomicU64| a.load(Ordering::Relaxed);
-        WayCounters {
-            received: g(&self.received),
-            forwarded: g(&self.forwarded),
-            dropped: g(&self.dropped),
-            duplicated: g(&self.duplicated),
-            reordered: g(&self.reordered),
-            reorder_timeouts: g(&self.reorder_timeouts),
-            stalled: g(&self.stalled),
-            pending_at_stop: g(&self.pending_at_stop),
-            send_errors: g(&self.send_errors),
-        }
-    }
-}
-
-fn bump(a: &AtomicU64) {
-    a.fetch_add(1, Ordering::Relaxed);
-}
-
-#[derive(Debug, Default)]
+/// What the shell shares between its two threads: the model, the client's address, and the
+/// outcomes only the sockets know.
+#[derive(Debug)]
 struct Shared {
-    to_server: WayStats,
-    to_client: WayStats,
-    stalls: AtomicU64,
-    /// The end of the running stall.
-    stall_until: Mutex<Option<Instant>>,
+    model: Mutex<FaultModel>,
     /// The client's address (the last one that sent to the proxy).
     client: Mutex<Option<SocketAddr>>,
+    send_errors: [AtomicU64; 2],
+    pending_at_stop: [AtomicU64; 2],
+    epoch: Instant,
 }
 
 impl Shared {
     fn counters(&self) -> ProxyCounters {
-        ProxyCounters {
-            to_server: self.to_server.snapshot(),
-            to_client: self.to_client.snapshot(),
-            stalls: self.stalls.load(Ordering::Relaxed),
+        let mut c = self.model.lock().map(|m| m.counters()).unwrap_or_default();
+        for (i, w) in [&mut c.to_server, &mut c.to_client].into_iter().enumerate() {
+            let errors = self.send_errors[i].load(Ordering::Relaxed);
+            w.send_errors = errors;
+            w.forwarded = w.forwarded.saturating_sub(errors);
+            w.pending_at_stop = self.pending_at_stop[i].load(Ordering::Relaxed);
         }
+        c
     }
 
-    fn stalled(&self, now: Instant) -> bool {
-        self.stall_until
-            .lock()
-            .map(|g| g.is_some_and(|t| now < t))
-            .unwrap_or(false)
+    fn now(&self) -> Timestamp {
+        Timestamp::from_duration(self.epoch.elapsed())
     }
 }
 
@@ -253,8 +217,6 @@ pub struct Proxy {
 
 /// How often a direction wakes up without traffic (stall ends, hold limits, stop flag).
 const POLL: Duration = Duration::from_millis(2);
-/// At most this many datagrams are queued by a stall per direction; more are dropped.
-const MAX_QUEUED: usize = 65_536;
 
 impl Proxy {
     /// Binds the client-facing socket on `listen` and a server-facing socket (ephemeral port,
@@ -264,7 +226,7 @@ impl Proxy {
         upstream: SocketAddr,
         config: FaultConfig,
     ) -> Result<Self, ProxyError> {
-        config.validate()?;
+        FaultModel::new(config)?;
         let io = |what: String| move |error| ProxyError::Io { what, error };
         let client_side =
             UdpSocket::bind(listen).map_err(io(format!("cannot listen on {listen}")))?;
@@ -306,7 +268,13 @@ impl Proxy {
             what: "local address".into(),
             error,
         })?;
-        let shared = Arc::new(Shared::default());
+        let shared = Arc::new(Shared {
+            model: Mutex::new(FaultModel::new(self.config)?),
+            client: Mutex::new(None),
+            send_errors: Default::default(),
+            pending_at_stop: Default::default(),
+            epoch: Instant::now(),
+        });
         let stop = Arc::new(AtomicBool::new(false));
         let clone = |s: &UdpSocket| {
             s.try_clone().map_err(|error| ProxyError::Io {
@@ -318,7 +286,6 @@ impl Proxy {
             way: Way::ToServer,
             rx: clone(&self.client_side)?,
             tx: clone(&self.server_side)?,
-            config: self.config,
             shared: shared.clone(),
             stop: stop.clone(),
         };
@@ -326,7 +293,6 @@ impl Proxy {
             way: Way::ToClient,
             rx: self.server_side,
             tx: self.client_side,
-            config: self.config,
             shared: shared.clone(),
             stop: stop.clone(),
         };
@@ -392,26 +358,19 @@ impl Drop for RunningProxy {
     }
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Way {
-    ToServer,
-    ToClient,
-}
-
 struct Direction {
     way: Way,
     rx: UdpSocket,
     tx: UdpSocket,
-    config: FaultConfig,
     shared: Arc<Shared>,
     stop: Arc<AtomicBool>,
 }
 
 impl Direction {
-    fn stats(&self) -> &WayStats {
+    fn slot(&self) -> usize {
         match self.way {
-            Way::ToServer => &self.shared.to_server,
-            Way::ToClient => &self.shared.to_client,
+            Way::ToServer => 0,
+            Way::ToClient => 1,
         }
     }
 
@@ -427,39 +386,14 @@ impl Direction {
                 }
             }
         };
-        match r {
-            Ok(_) => bump(&self.stats().forwarded),
-            Err(_) => bump(&self.stats().send_errors),
-        }
-    }
-
-    /// Sends now, or queues while the link is stalled.
-    fn emit(&self, bytes: &[u8], queue: &mut VecDeque<Vec<u8>>, now: Instant) {
-        if self.shared.stalled(now) || !queue.is_empty() {
-            if queue.len() < MAX_QUEUED {
-                queue.push_back(bytes.to_vec());
-                bump(&self.stats().stalled);
-            } else {
-                bump(&self.stats().dropped);
-            }
-        } else {
-            self.send(bytes);
+        if r.is_err() {
+            self.shared.send_errors[self.slot()].fetch_add(1, Ordering::Relaxed);
         }
     }
 
     fn run(self) {
-        let salt = match self.way {
-            Way::ToServer => 0x5eed_0001_u64,
-            Way::ToClient => 0x5eed_0002_u64,
-        };
-        let mut rng = ChaCha8Rng::seed_from_u64(self.config.seed ^ salt.rotate_left(17));
-        let loss = match self.way {
-            Way::ToServer => self.config.loss_to_server,
-            Way::ToClient => self.config.loss_to_client,
-        };
         let mut buf = vec![0u8; 65_536];
-        let mut held: Option<(Vec<u8>, bool, Instant)> = None;
-        let mut queue: VecDeque<Vec<u8>> = VecDeque::new();
+        let mut out: Vec<Vec<u8>> = Vec::new();
         while !self.stop.load(Ordering::Relaxed) {
             let got = match self.way {
                 Way::ToServer => self.rx.recv_from(&mut buf).map(|(n, from)| {
@@ -470,71 +404,25 @@ impl Direction {
                 }),
                 Way::ToClient => self.rx.recv(&mut buf),
             };
-            let now = Instant::now();
-            // The stall is over: what it queued goes out, in order.
-            if !queue.is_empty() && !self.shared.stalled(now) {
-                while let Some(d) = queue.pop_front() {
-                    self.send(&d);
+            let now = self.shared.now();
+            if let Ok(mut model) = self.shared.model.lock() {
+                let mut push = |b: &[u8]| out.push(b.to_vec());
+                match got {
+                    Ok(n) => model.on_datagram(now, self.way, &buf[..n], &mut push),
+                    // Timeouts, and ICMP errors of earlier sends: only time has passed.
+                    Err(_) => model.poll(now, self.way, &mut push),
                 }
             }
-            if let Some((_, _, since)) = &held
-                && now.duration_since(*since) >= self.config.reorder_max_hold
-                && let Some((d, dup, _)) = held.take()
-            {
-                bump(&self.stats().reorder_timeouts);
-                self.emit(&d, &mut queue, now);
-                if dup {
-                    self.emit(&d, &mut queue, now);
-                }
-            }
-            let n = match got {
-                Ok(n) => n,
-                // Timeouts, and ICMP errors of earlier sends: nothing to forward.
-                Err(_) => continue,
-            };
-            let stats = self.stats();
-            let count = stats.received.fetch_add(1, Ordering::Relaxed) + 1;
-            // Always three draws per datagram: the faults depend on its index only.
-            let (r_loss, r_dup, r_reorder): (f64, f64, f64) =
-                (rng.random(), rng.random(), rng.random());
-            if self.way == Way::ToServer
-                && let Some(stall) = self.config.stall
-                && count.is_multiple_of(stall.every)
-            {
-                if let Ok(mut until) = self.shared.stall_until.lock() {
-                    *until = Some(now + stall.duration);
-                }
-                bump(&self.shared.stalls);
-            }
-            if r_loss < loss {
-                bump(&stats.dropped);
-                continue;
-            }
-            let bytes = &buf[..n];
-            let dup = r_dup < self.config.duplicate;
-            if dup {
-                bump(&stats.duplicated);
-            }
-            if r_reorder < self.config.reorder && held.is_none() {
-                bump(&stats.reordered);
-                held = Some((bytes.to_vec(), dup, now));
-                continue;
-            }
-            self.emit(bytes, &mut queue, now);
-            if dup {
-                self.emit(bytes, &mut queue, now);
-            }
-            if let Some((d, dup, _)) = held.take() {
-                self.emit(&d, &mut queue, now);
-                if dup {
-                    self.emit(&d, &mut queue, now);
-                }
+            for d in out.drain(..) {
+                self.send(&d);
             }
         }
-        let pending =
-            queue.len() as u64 + held.map(|(_, dup, _)| if dup { 2 } else { 1 }).unwrap_or(0);
-        self.stats()
-            .pending_at_stop
-            .fetch_add(pending, Ordering::Relaxed);
+        let pending = self
+            .shared
+            .model
+            .lock()
+            .map(|m| m.pending(self.way))
+            .unwrap_or(0);
+        self.shared.pending_at_stop[self.slot()].store(pending, Ordering::Relaxed);
     }
 }

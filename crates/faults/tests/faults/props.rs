@@ -9,9 +9,6 @@
 
 use proptest::prelude::*;
 
-#[global_allocator]
-static ALLOC: test_alloc::CountingAllocator = test_alloc::CountingAllocator;
-
 /// Runs a property, returning its result and the peak of heap bytes it held live.
 fn measured(f: fn(&[u8]) -> Result<(), String>, bytes: &[u8]) -> (Result<(), String>, isize) {
     test_alloc::peak_bytes_in(|| f(bytes))
@@ -114,13 +111,16 @@ fn config_seeds() -> Vec<Vec<u8>> {
         rsi_proto::protocol::DEFAULT_ETHERNET_CONFIG_XML
             .as_bytes()
             .to_vec(),
-        include_bytes!("../../../testdata/rsi-configs/fsw-rsi/kr10_monitor_ethernet.xml").to_vec(),
-        include_bytes!("../../../testdata/rsi-configs/rsipi/RSI_EthernetConfig_Full.xml").to_vec(),
+        include_bytes!("../../../../testdata/rsi-configs/fsw-rsi/kr10_monitor_ethernet.xml")
+            .to_vec(),
+        include_bytes!("../../../../testdata/rsi-configs/rsipi/RSI_EthernetConfig_Full.xml")
+            .to_vec(),
         include_bytes!(
-            "../../../testdata/rsi-configs/kuka_experimental/KR_C2/ros_rsi_ethernet.xml"
+            "../../../../testdata/rsi-configs/kuka_experimental/KR_C2/ros_rsi_ethernet.xml"
         )
         .to_vec(),
-        include_bytes!("../../../testdata/rsi-configs/rsipi/RSI_EthernetConfig_Max.xml").to_vec(),
+        include_bytes!("../../../../testdata/rsi-configs/rsipi/RSI_EthernetConfig_Max.xml")
+            .to_vec(),
     ]
 }
 
@@ -283,6 +283,6 @@ fn a_non_ascii_tag_is_an_error_not_a_panic() {
 /// within one step of the value the controller holds. The property once checked the former.
 #[test]
 fn a_grown_delay_count_is_judged_against_what_the_controller_holds() {
-    let bytes = include_bytes!("../testdata/rob-delay-jump.xml");
+    let bytes = include_bytes!("../../testdata/rob-delay-jump.xml");
     faults::props::rob_datagram(bytes).unwrap();
 }
