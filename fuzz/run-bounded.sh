@@ -24,7 +24,7 @@ fi
 if [[ $# -gt 0 ]]; then
     targets=("$@")
 else
-    targets=(rob_parse ethernet_config plan_file capture_file)
+    targets=(rob_parse ethernet_config plan_file capture_file state_file)
 fi
 
 # Per-target input size limits: a datagram is at most 64 KiB; files are kept small enough
@@ -35,6 +35,7 @@ max_len() {
         ethernet_config) echo 16384 ;;
         plan_file) echo 16384 ;;
         capture_file) echo 16384 ;;
+        state_file) echo 1024 ;;
         *) echo 4096 ;;
     esac
 }

@@ -16,6 +16,9 @@
 //!   telegrams round-trip (the reader has no writer: the layouts are its output);
 //! - [`plan_file`]: the plan loader never panics; a plan that loads writes back to JSON that
 //!   loads to the same plan, and evaluates to finite corrections or a refused envelope;
+//! - [`state_file`]: the state-file codec never panics, a record that decodes encodes to the
+//!   same bytes, and a session resumed from any record answers finite values within the total
+//!   limit;
 //! - [`capture_file`]: the pcap/pcapng reader never panics and never returns more payload than
 //!   the input holds; the datagrams it returns, written to pcapng and read back, are the same.
 //!
@@ -429,6 +432,46 @@ pub fn plan_file(bytes: &[u8]) -> Result<(), String> {
             check_envelope(&config, &out.total, prev.as_ref())
                 .map_err(|e| format!("engine on a loaded plan: {e}"))?;
             prev = Some(out.total);
+        }
+    }
+    Ok(())
+}
+
+/// The state-file property (see the module documentation).
+pub fn state_file(bytes: &[u8]) -> Result<(), String> {
+    rsi_proto::state::codec_property(bytes)?;
+    let Some(snapshot) = rsi_proto::state::decode_state(bytes) else {
+        return Ok(());
+    };
+    // Whatever a (corrupt but well-formed) record says, the resumed session answers finite
+    // values within the total limit.
+    let f = fixture();
+    let plan = paper_plan();
+    let mut core = RsiCore::new(
+        EthernetConfig::default_imfree(),
+        PlanEvaluator::new(&plan),
+        f.engine.clone(),
+        CoreConfig::default(),
+    )
+    .map_err(|e| e.to_string())?;
+    core.offer_resume(snapshot);
+    let mut out = Vec::new();
+    let ipoc = snapshot.last_ipoc.saturating_add(snapshot.ipoc_step);
+    let delay = snapshot.last_delay.unwrap_or(0);
+    for (k, t) in [
+        good_telegram(ipoc, 1500.0, delay),
+        good_telegram(
+            ipoc.saturating_add(snapshot.ipoc_step.max(1)),
+            1500.0,
+            delay,
+        ),
+    ]
+    .iter()
+    .enumerate()
+    {
+        if let Handled::Reply { output, .. } = core.handle(Timestamp::ZERO, PEER, t, &mut out) {
+            check_envelope(&f.engine, &output.total, None)
+                .map_err(|e| format!("reply {k} after resuming a state record: {e}"))?;
         }
     }
     Ok(())

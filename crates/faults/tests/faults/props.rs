@@ -227,12 +227,43 @@ proptest! {
     fn capture_mutations(e in edits(), c in cut()) {
         check(faults::props::capture_file, &mutate(&capture_seed(), &e, c))?;
     }
+
+    #[test]
+    fn state_record_mutations(e in edits(), c in cut()) {
+        check(faults::props::state_file, &mutate(STATE_SEED, &e, c))?;
+    }
+
+    /// A well-formed record of arbitrary values (the hash recomputed), as a torn write
+    /// cannot make but a bug could: the resumed session stays in the envelope.
+    #[test]
+    fn state_records_of_any_values(
+        ipoc in any::<u64>(),
+        step in 0u64..100,
+        delay in prop::option::of(0u64..1_000_000),
+        values in prop::collection::vec(prop_oneof![-1e6f64..1e6, Just(f64::NAN), Just(f64::INFINITY)], 24),
+    ) {
+        let a = |k: usize| plan::PerAxis::new(std::array::from_fn(|i| values[6 * k + i]));
+        let snap = rsi_proto::SessionSnapshot {
+            last_ipoc: ipoc, ipoc_step: step, last_delay: delay,
+            last_sent: a(0), held_lo: a(1), held_hi: a(2), sent_sum: a(3),
+        };
+        check(faults::props::state_file, &rsi_proto::state::encode_state(&snap))?;
+    }
 }
+
+/// A state record saved mid-weld (fuzz/corpus/state_file).
+const STATE_SEED: &[u8] = include_bytes!("../../../../fuzz/corpus/state_file/mid-weld.state");
 
 /// The seeds themselves satisfy the properties (and the plan and capture seeds round-trip
 /// for real, so the properties are not vacuous).
 #[test]
 fn seeds_pass_and_round_trip() {
+    faults::props::state_file(STATE_SEED).unwrap();
+    let snap = rsi_proto::state::decode_state(STATE_SEED).expect("the seed is a valid record");
+    assert_eq!(
+        (snap.last_ipoc, snap.ipoc_step, snap.last_delay),
+        (1_003_600, 12, Some(3))
+    );
     for s in rob_seeds() {
         faults::props::rob_datagram(&s).unwrap();
     }
