@@ -3,7 +3,7 @@
 //! and the session core.
 
 #[global_allocator]
-static ALLOC: test_alloc::CountingAllocator = test_alloc::CountingAllocator;
+static ALLOC: test_support::CountingAllocator = test_support::CountingAllocator;
 
 mod in_process;
 mod props;

@@ -11,7 +11,7 @@ use proptest::prelude::*;
 
 /// Runs a property, returning its result and the peak of heap bytes it held live.
 fn measured(f: fn(&[u8]) -> Result<(), String>, bytes: &[u8]) -> (Result<(), String>, isize) {
-    test_alloc::peak_bytes_in(|| f(bytes))
+    test_support::peak_bytes_in(|| f(bytes))
 }
 
 fn check(f: fn(&[u8]) -> Result<(), String>, bytes: &[u8]) -> Result<(), TestCaseError> {

@@ -12,10 +12,10 @@ use rsi_proto::{EngineConfig, Timestamp};
 /// Allocations made by `f` on this thread (the binary's counting allocator, see main.rs).
 fn allocations(f: impl FnOnce()) -> u64 {
     assert!(
-        test_alloc::installed(),
+        test_support::installed(),
         "the counting allocator is not installed"
     );
-    test_alloc::allocations_in(f).1
+    test_support::allocations_in(f).1
 }
 
 const REAL: &[u8] = include_bytes!(concat!(

@@ -4,7 +4,7 @@
 //! catalogue.
 
 #[global_allocator]
-static ALLOC: test_alloc::CountingAllocator = test_alloc::CountingAllocator;
+static ALLOC: test_support::CountingAllocator = test_support::CountingAllocator;
 
 mod alloc;
 mod clock;

@@ -10,8 +10,7 @@ use rsi_proto::engine::{CycleInput, Engine, EngineConfig};
 use rsi_proto::ipoc::{IpocTracker, IpocVerdict};
 use rsi_proto::protocol::{EthernetConfig, Root};
 
-mod support;
-use support::{BIN, ServeProcess};
+use crate::support::{BIN, ServeProcess};
 
 #[test]
 fn ten_thousand_telegrams_each_answered_with_the_plans_correction() {
@@ -103,7 +102,7 @@ fn foreign_and_malformed_datagrams_are_dropped_and_counted() {
     sock.set_read_timeout(Some(Duration::from_millis(300)))
         .unwrap();
     let telegram =
-        include_bytes!("../testdata/rsi-configs/kuka-rsi_MathiasBalling/kr10_monitor_first.xml");
+        include_bytes!("../../testdata/rsi-configs/kuka-rsi_MathiasBalling/kr10_monitor_first.xml");
     sock.send_to(telegram, server.addr).unwrap();
     let mut buf = [0u8; 1024];
     assert!(

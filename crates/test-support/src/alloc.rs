@@ -1,4 +1,4 @@
-//! A counting global allocator for the workspace's tests: the allocations and the peak of live
+//! A counting global allocator: the allocations and the peak of live
 //! heap bytes made by the **calling thread** while it runs a closure (thread-local counters, so
 //! the test harness's other threads do not disturb a count). One place for the tests that prove
 //! the per-cycle path allocation-free and the fuzz properties' bounded memory.
@@ -7,9 +7,9 @@
 //!
 //! ```ignore
 //! #[global_allocator]
-//! static ALLOC: test_alloc::CountingAllocator = test_alloc::CountingAllocator;
+//! static ALLOC: test_support::CountingAllocator = test_support::CountingAllocator;
 //!
-//! let ((), n) = test_alloc::allocations_in(|| { /* the code under test */ });
+//! let ((), n) = test_support::allocations_in(|| { /* the code under test */ });
 //! assert_eq!(n, 0);
 //! ```
 //!

@@ -1,15 +1,13 @@
 //! pcapng written by `PcapngWriter`, read back by `read_capture`; and the synthesised
 //! IPv4/UDP headers compared byte for byte with ones built independently in the test.
 
-mod common;
-
 use std::net::{Ipv4Addr, SocketAddrV4};
 
+use crate::common::{bytes, ipv4_packet, udp};
 use capture::{
     ByteOrder, CaptureFormat, Datagram, DatagramRef, LINKTYPE_RAW, MAX_UDP_PAYLOAD, PcapngHeader,
     PcapngWriter, WriteError, read_capture,
 };
-use common::{bytes, ipv4_packet, udp};
 
 fn datagrams(n: usize) -> Vec<Datagram> {
     (0..n)
@@ -133,7 +131,10 @@ fn synthesised_headers_match_an_independent_build() {
         );
         assert_eq!(*p, &want[..], "datagram {id}");
         // and the checksums verify to 0 the way a receiver checks them
-        assert_eq!(common::fold(common::ones_sum(&p[..20], 0)), 0xffff);
+        assert_eq!(
+            crate::common::fold(crate::common::ones_sum(&p[..20], 0)),
+            0xffff
+        );
     }
 }
 
@@ -160,8 +161,8 @@ fn oversized_payload_is_an_error_and_writes_nothing() {
     let big = vec![0u8; MAX_UDP_PAYLOAD + 1];
     let d = DatagramRef {
         timestamp_ns: 1,
-        src: common::addr("10.0.0.1:1"),
-        dst: common::addr("10.0.0.2:2"),
+        src: crate::common::addr("10.0.0.1:1"),
+        dst: crate::common::addr("10.0.0.2:2"),
         payload: &big,
     };
     let err = w.write_datagram(d).unwrap_err();

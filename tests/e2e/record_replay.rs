@@ -1,26 +1,21 @@
 //! Recording and replay of RSI sessions (issue 5): `serve --record` while `sim` drives it,
 //! checked with tshark, then replayed against the same and a changed plan, cut short, and
-//! converted by editcap. tshark and editcap are required (.ci/run installs them); with
-//! FSW_NO_TSHARK=1 the tool checks are skipped with a loud notice.
+//! converted by editcap. Without tshark and editcap the tool checks say loudly that they did
+//! not run; .ci/run installs them and sets FSW_REQUIRE_TOOLS=1, which makes them required.
 
 use std::path::Path;
 use std::process::Command;
 
-mod support;
-use support::{BIN, ServeProcess};
+use crate::support::{BIN, ServeProcess};
 
+/// Whether tshark and editcap are there (without them the tool checks print loudly that they
+/// did not run; `FSW_REQUIRE_TOOLS=1`, set by `.ci/run`, makes that a failure).
 fn tools_available() -> bool {
-    let found = ["tshark", "editcap"]
-        .iter()
-        .all(|t| Command::new(t).arg("--version").output().is_ok());
-    if !found {
-        if std::env::var("FSW_NO_TSHARK").as_deref() == Ok("1") {
-            eprintln!("\n*** NOT RUN: tshark/editcap checks skipped (FSW_NO_TSHARK=1) ***\n");
-            return false;
-        }
-        panic!("tshark and editcap are needed (apt-get install tshark), or set FSW_NO_TSHARK=1");
-    }
-    true
+    test_support::require_tools(
+        "recording checked by tshark and editcap",
+        &["tshark", "editcap"],
+        "apt-get install -y tshark",
+    )
 }
 
 fn run(args: &[&str]) -> std::process::Output {

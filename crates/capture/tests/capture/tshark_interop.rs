@@ -9,52 +9,26 @@
 //!   tshark decodes the same text2pcap files as UDP too, which checks the test's frame
 //!   builders against an independent implementation.
 //!
-//! The tools are required: a test FAILS when they are missing, unless `FSW_NO_TSHARK=1` is
-//! set, in which case it prints a notice and passes without checking anything.
-
-mod common;
+//! Without the tools a test prints loudly that it did not run and passes; `FSW_REQUIRE_TOOLS=1`
+//! (set by `.ci/run`, which installs tshark) makes a missing tool a failure.
 
 use std::fmt::Write as _;
 use std::path::Path;
 use std::process::Command;
 
+use crate::common::{Order, addr, bytes, ethernet, ipv4_udp, null, sll, sll2};
 use capture::{Datagram, PcapngHeader, PcapngWriter, read_capture, read_capture_file};
-use common::{Order, addr, bytes, ethernet, ipv4_udp, null, sll, sll2};
 
 const TOOLS: [&str; 4] = ["tshark", "editcap", "text2pcap", "capinfos"];
 
-/// True when the tools are there; false (after a loud notice) when FSW_NO_TSHARK=1 says to
-/// go without; panics otherwise.
+/// True when the tools are there; false after a loud notice when they are missing (with
+/// `FSW_REQUIRE_TOOLS=1`, as `.ci/run` sets it, a missing tool fails the test).
 fn tools_available() -> bool {
-    let missing: Vec<&str> = TOOLS
-        .iter()
-        .copied()
-        .filter(|t| Command::new(t).arg("-v").output().is_err())
-        .collect();
-    if missing.is_empty() {
-        return true;
-    }
-    if std::env::var("FSW_NO_TSHARK").as_deref() == Ok("1") {
-        let notice = format!(
-            "\n!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!\n\
-             !! FSW_NO_TSHARK=1: tshark interop test NOT RUN ({} missing).\n\
-             !! Install with `apt-get install -y tshark` to run it.\n\
-             !!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!!\n",
-            missing.join(", ")
-        );
-        // Straight to the stderr handle: libtest captures `eprintln!` of passing tests, and
-        // this must be seen.
-        static ONCE: std::sync::Once = std::sync::Once::new();
-        ONCE.call_once(|| {
-            let _ = std::io::Write::write_all(&mut std::io::stderr(), notice.as_bytes());
-        });
-        return false;
-    }
-    panic!(
-        "{} not found: the tshark interop tests need them (apt-get install -y tshark); \
-         set FSW_NO_TSHARK=1 to skip them knowingly",
-        missing.join(", ")
-    );
+    test_support::require_tools(
+        "tshark interop",
+        &TOOLS,
+        "apt-get install -y tshark (brings editcap, text2pcap, capinfos)",
+    )
 }
 
 fn run(cmd: &str, args: &[&str]) -> String {

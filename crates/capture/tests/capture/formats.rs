@@ -1,14 +1,12 @@
 //! Hand-built classic pcap and pcapng files: byte orders, resolutions, link types, block
 //! kinds, what is skipped and counted, and the typed errors for corrupt content.
 
-mod common;
-
+use crate::common::{
+    Order, Pcap, Pcapng, addr, ethernet, ipv4_packet, ipv4_udp, ipv6_udp, null, sll, sll2, udp,
+};
 use capture::{
     ByteOrder, CaptureError, CaptureFormat, CaptureReader, Datagram, read_capture,
     read_capture_file,
-};
-use common::{
-    Order, Pcap, Pcapng, addr, ethernet, ipv4_packet, ipv4_udp, ipv6_udp, null, sll, sll2, udp,
 };
 
 const ROBOT: &str = "192.168.1.10:50000";

@@ -5,8 +5,6 @@
 //! Without one it starts from zero, and the controller's correction jumps: the negative
 //! control that shows the check can fail.
 
-mod faults_support;
-
 use std::io::{BufRead, BufReader, Read};
 use std::net::SocketAddr;
 use std::process::{Child, Command, Stdio};
@@ -14,9 +12,9 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use faults_support::*;
+use crate::faults_support::*;
 
-const BIN: &str = env!("CARGO_BIN_EXE_fsw-rsi");
+use crate::support::BIN;
 
 struct Serve {
     child: Child,

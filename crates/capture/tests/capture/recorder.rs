@@ -2,18 +2,16 @@
 //! rotation gives files that each parse; writer errors and panics reach `finish` and leave
 //! valid files; a writer killed mid-block leaves a valid prefix.
 
-mod common;
-
 use std::io::{self, Write};
 use std::path::PathBuf;
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
 
+use crate::common::{addr, bytes};
 use capture::{
     Datagram, Recorder, RecorderError, RecorderHandle, RecorderOptions, WriterFailure,
     read_capture, read_capture_file, rotated_path,
 };
-use common::{addr, bytes};
 
 fn datagram(i: u64, len: usize) -> Datagram {
     Datagram {

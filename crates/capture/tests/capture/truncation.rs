@@ -1,10 +1,8 @@
 //! Captures cut at every byte offset: no panic, no error, the datagrams are a prefix of the
 //! full file's (so their count grows with the cut), and the cut is reported where it is.
 
-mod common;
-
+use crate::common::{Order, Pcap, Pcapng, addr, bytes, ethernet, ipv4_udp, ipv6_udp, sll2};
 use capture::{Datagram, PcapngHeader, PcapngWriter, TruncationInfo, read_capture};
-use common::{Order, Pcap, Pcapng, addr, bytes, ethernet, ipv4_udp, ipv6_udp, sll2};
 
 fn frame(i: u64) -> Vec<u8> {
     ipv4_udp(

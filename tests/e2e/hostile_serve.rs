@@ -9,7 +9,7 @@ use std::time::Duration;
 
 use rsi_proto::protocol::{EthernetConfig, Root};
 
-const BIN: &str = env!("CARGO_BIN_EXE_fsw-rsi");
+use crate::support::BIN;
 
 struct Proc {
     child: Child,

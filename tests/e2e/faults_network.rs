@@ -10,12 +10,10 @@
 //! within `reply_timeout`, and every late reply must be explained by an injected fault or
 //! turn up later as a stale reply.
 
-mod faults_support;
-
 use std::time::Duration;
 
+use crate::faults_support::*;
 use faults::{FaultConfig, StallConfig};
-use faults_support::*;
 
 const TIMEOUT: Duration = Duration::from_millis(25);
 

@@ -3,11 +3,9 @@
 //! swapped while serving (it waits for the next session; decision recorded in
 //! docs/hardening.md).
 
-mod faults_support;
-
 use std::time::Duration;
 
-use faults_support::*;
+use crate::faults_support::*;
 use rsi_proto::engine::EngineConfig;
 use rsi_proto::protocol::EthernetConfig;
 use rsi_proto::session::{CoreConfig, PlanSwap};

@@ -1,10 +1,8 @@
 //! Property tests: the reader never panics on arbitrary input, and never returns more than
 //! the input could hold.
 
-mod common;
-
+use crate::common::{Order, Pcap, Pcapng, addr, ethernet, ipv4_udp, sll};
 use capture::{CaptureReader, read_capture};
-use common::{Order, Pcap, Pcapng, addr, ethernet, ipv4_udp, sll};
 use proptest::prelude::*;
 
 /// Reads `bytes` both ways; checks the result is self-consistent.

@@ -1,0 +1,17 @@
+//! The end-to-end tests of the `fsw-rsi` binary and the crates together, one test binary (one
+//! link on CI): `serve` over real UDP, the closed loop against the simulated cell, the
+//! controller's judgement, faults (network, controller and server restarts, plan swaps),
+//! hostile input to the serve process, recording and replay, the shipped configuration.
+
+mod faults_support;
+mod support;
+
+mod closed_loop;
+mod controller_behaviour;
+mod faults_controller;
+mod faults_network;
+mod faults_server_restart;
+mod hostile_serve;
+mod record_replay;
+mod serve_loopback;
+mod shipped_config;
