@@ -16,7 +16,7 @@ use super::serve::load_settings;
 pub struct ReplayArgs {
     /// The recording (pcap or pcapng: our own, tcpdump's or Wireshark's).
     pub file: PathBuf,
-    /// The server's UDP port in the recording; default: where most <Rob> telegrams go.
+    /// The server's UDP port in the recording; default: where most `<Rob>` telegrams go.
     #[arg(long)]
     pub port: Option<u16>,
     /// The plan to replay against; default: the server settings' plan, else the paper's plan.

@@ -1,4 +1,4 @@
-//! Scalar Bézier curves for weld paths (paper section 3, SPEC.md §3).
+//! Scalar Bézier curves for weld paths (paper section 3, docs/model.md §3).
 //!
 //! Each coordinate of a weld path (y and z in mm, the pitch angle B in degrees, ...) is fitted as
 //! its own scalar Bézier curve `P(u) = Σ P_i B_i^n(u)` on a normalised parameter `u ∈ [0, 1]`.

@@ -1,6 +1,6 @@
 //! Exact recovery of known control points, and refitting the paper's Table 2 curves.
 //!
-//! Table 2 (Kolegain et al. 2018, reproduced in SPEC.md §3) is copied below as constants; see
+//! Table 2 (Kolegain et al. 2018, reproduced in docs/model.md §3) is copied below as constants; see
 //! tests/README.md for the source.
 
 use bezier::{BezierCurve, Parametrisation, fit};

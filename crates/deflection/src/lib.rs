@@ -1,7 +1,7 @@
 //! Kinematics and joint-stiffness deflection model of a KUKA serial robot (KR500-2MT by default),
 //! after Kolegain et al. 2018, section 2 and appendix.
 //!
-//! Conventions (SPEC.md §2):
+//! Conventions (docs/model.md §2):
 //! - joint values are the controller's axis values A1..A6, radians in the API;
 //! - Cartesian transforms are in the robot **base** frame, metres; [`KukaPose`] is the
 //!   controller's view (mm, degrees, ABC = Rz(A)·Ry(B)·Rx(C));

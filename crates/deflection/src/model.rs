@@ -370,7 +370,7 @@ impl RobotModel {
     }
 
     /// Checks that the DH rows have the structure the closed-form inverse kinematics handles:
-    /// the KUKA convention of SPEC.md §2 (alpha = -90°, 0, -90°, +90°, -90°, 0; joints 2 and 3
+    /// the KUKA convention of docs/model.md §2 (alpha = -90°, 0, -90°, +90°, -90°, 0; joints 2 and 3
     /// parallel; a spherical wrist: axes 4, 5 and 6 meet in one point). Lengths are free.
     fn check_structure(&self) -> Result<(), (String, String)> {
         let eps = 1e-9;

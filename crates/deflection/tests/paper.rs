@@ -1,4 +1,4 @@
-//! The figures of SPEC.md §2 on the paper's CAD path with the paper's wrench.
+//! The figures of docs/model.md §2 on the paper's CAD path with the paper's wrench.
 
 use deflection::{Configuration, KukaPose, ProcessWrench, RobotModel};
 
@@ -38,7 +38,7 @@ fn check_poses_of_spec_section_2() {
     let last = model
         .inverse_pose(&path[99], Configuration::default())
         .unwrap();
-    // SPEC gives two decimals; 0.01° is the tolerance.
+    // docs/model.md §2 gives two decimals; 0.01° is the tolerance.
     assert_joints_deg(&first, [-55.19, -42.93, 54.34, 7.81, 73.50, 122.92], 0.01);
     assert_joints_deg(&last, [-64.42, -52.58, 73.68, -12.47, 75.11, 119.45], 0.01);
 }
@@ -77,7 +77,7 @@ fn paper_path_compensation_matches_reference_and_paper() {
         })
         .collect();
     let (s, e) = (comp[0], comp[99]);
-    // Independent reference computation (SPEC.md §2 table): within 0.05 mm.
+    // Independent reference computation (docs/model.md §2 table): within 0.05 mm.
     for (name, got, want) in [
         ("dY start", s.dy, -2.65),
         ("dY end", e.dy, -2.20),

@@ -17,6 +17,7 @@ pub enum Style {
 }
 
 /// One series: a legend name, its points (x, y) and its style.
+#[derive(Debug)]
 pub struct Series<'a> {
     /// Legend.
     pub name: &'a str,

@@ -1,4 +1,4 @@
-//! The paper's plan (SPEC.md §3, Table 2) and the order escalation on the paper path.
+//! The paper's plan (docs/model.md §3, Table 2) and the order escalation on the paper path.
 
 use plan::build::{PAPER_AXES, build_plan, load_robot};
 use plan::{Axis, OrderChoice, PlanEvaluator, PlanRequest, PosePath};
@@ -56,7 +56,7 @@ fn automatic_order_is_the_lowest_that_meets_the_tolerance() {
             lower.max_error
         );
     }
-    // SPEC.md §3: z needs order 4 (order 3 leaves 0.077 mm); y is met by order 3 or less
+    // docs/model.md §3: z needs order 4 (order 3 leaves 0.077 mm); y is met by order 3 or less
     // (measured here: order 2, 0.0019 mm).
     assert_eq!(out.plan.axes[&Axis::Z].order, 4);
     assert!(out.plan.axes[&Axis::Y].order <= 3);

@@ -1,4 +1,4 @@
-//! The sans-IO KUKA RSI protocol core (SPEC.md §5): the controller's `RSI_EthernetConfig.xml`
+//! The sans-IO KUKA RSI protocol core (docs/protocol.md): the controller's `RSI_EthernetConfig.xml`
 //! and the `<Rob>`/`<Sen>` telegrams, as byte strings in and out, without sockets or clocks
 //! (in the manner of quinn-proto), usable in both directions: the server parses `<Rob>` and
 //! writes `<Sen>`, a simulated controller or a replay tool writes `<Rob>` and parses `<Sen>`.
