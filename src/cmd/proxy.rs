@@ -74,7 +74,7 @@ pub fn proxy(args: ProxyArgs) -> anyhow::Result<()> {
         ..FaultConfig::default()
     };
     let running = Proxy::bind(args.listen, args.to, config)?.spawn()?;
-    println!(
+    eprintln!(
         "fsw-rsi proxy: listening on {}, forwarding to {}",
         running.addr(),
         args.to

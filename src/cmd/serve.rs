@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 
 use anyhow::Context;
 use clap::Args;
@@ -112,16 +112,20 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<()> {
         ),
         None => None,
     };
-    println!("fsw-rsi serve: listening on {addr}");
-    use std::io::Write;
-    std::io::stdout().flush().ok();
+    // Diagnostics go to stderr, results to stdout (with --json, stdout is one JSON object).
+    eprintln!("fsw-rsi serve: listening on {addr}");
 
-    let shutdown = Arc::new(AtomicBool::new(false));
+    // SIGINT (Ctrl-C) and SIGTERM (systemctl stop, docker stop) alike: the first ramps the
+    // correction out, a second ends at once.
+    let shutdown = Arc::new(AtomicU32::new(0));
     {
-        let flag = shutdown.clone();
-        ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))
-            .context("cannot install the Ctrl-C handler")?;
+        let requests = shutdown.clone();
+        ctrlc::set_handler(move || {
+            requests.fetch_add(1, Ordering::Relaxed);
+        })
+        .context("cannot install the SIGINT/SIGTERM handler")?;
     }
+    let watcher_stop = Arc::new(AtomicBool::new(false));
     // Plan swaps (docs/hardening.md): the plan file is watched off the per-cycle path.
     let watcher = match (&settings.plan, settings.plan_watch_ms) {
         (Some(path), Some(ms)) if ms > 0 => {
@@ -132,7 +136,7 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<()> {
                     std::time::Duration::from_millis(ms),
                     move |p| s.plan_swap(&ethernet_for_swaps, p),
                     server.plan_swaps(),
-                    shutdown.clone(),
+                    watcher_stop.clone(),
                 )
                 .context("cannot start the plan watcher")?,
             )
@@ -164,6 +168,7 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<()> {
         .context("cannot start the server thread")?
         .join()
         .map_err(|_| anyhow::anyhow!("the server thread panicked"))?;
+    watcher_stop.store(true, Ordering::Relaxed);
     if let Some(w) = watcher {
         let _ = w.join();
     }

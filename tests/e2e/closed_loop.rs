@@ -89,3 +89,42 @@ fn compensated_with_a_ten_percent_stiffness_error() {
     );
     check_force_after_plunge(&r);
 }
+
+/// Relative mode (issue 11, item 4): the controller adds the printed increments; with the
+/// rounding carried, the weld matches absolute mode (before, increments of ~3.5e-5 mm printed
+/// as 0.0000 and the y correction stayed at its ramp-in value: 0.25 mm RMS instead of 0.002).
+#[test]
+fn relative_mode_tracks_the_plan_as_absolute_mode_does() {
+    let run_mode = |mode: rsi_proto::CorrectionMode| {
+        let mut sim = SimConfig::paper();
+        sim.controller.mode = mode;
+        let (c, _) = paper_plans(&sim).unwrap();
+        let mut settings = ServeSettings::default();
+        settings.envelope.mode = mode;
+        run_closed_loop(
+            &c.plan,
+            &settings,
+            sim,
+            Pace::Fast,
+            Some(std::time::Duration::from_secs(1)),
+            |_, _| {},
+        )
+        .unwrap()
+    };
+    let abs = run_mode(rsi_proto::CorrectionMode::Absolute);
+    let rel = run_mode(rsi_proto::CorrectionMode::Relative);
+    assert!(rel.summary.completed, "{:?}", rel.summary);
+    let (a, r) = (abs.summary.rms_lateral_mm, rel.summary.rms_lateral_mm);
+    assert!(
+        (a - r).abs() < 0.01,
+        "RMS lateral: absolute {a} mm, relative {r} mm"
+    );
+    // The applied y correction follows the plan along the weld, not a constant.
+    let weld: Vec<_> = rel
+        .records
+        .iter()
+        .filter(|c| c.phase == sim_robot::force::Phase::Weld)
+        .collect();
+    let (first, last) = (weld[0].corr_y_mm, weld[weld.len() - 1].corr_y_mm);
+    assert!((first - last).abs() > 0.3, "y correction {first} -> {last}");
+}

@@ -5,75 +5,33 @@
 //! Without one it starts from zero, and the controller's correction jumps: the negative
 //! control that shows the check can fail.
 
-use std::io::{BufRead, BufReader, Read};
-use std::net::SocketAddr;
-use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use crate::faults_support::*;
 
-use crate::support::BIN;
+use crate::support::Process;
 
-struct Serve {
-    child: Child,
-    addr: SocketAddr,
-}
-
-fn start(config: &std::path::Path, listen: &str) -> Serve {
-    let mut child = Command::new(BIN)
-        .args([
-            "serve",
-            "--no-realtime",
-            "--json",
-            "--listen",
-            listen,
-            "--config",
-        ])
-        .arg(config)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("start fsw-rsi serve");
-    let mut stdout = BufReader::new(child.stdout.take().unwrap());
-    let mut line = String::new();
-    stdout.read_line(&mut line).unwrap();
-    let addr = line
-        .trim()
-        .rsplit(' ')
-        .next()
-        .and_then(|a| a.parse().ok())
-        .unwrap_or_else(|| panic!("no address in {line:?}"));
-    // Keep the pipe drained: give the rest of stdout back through the child handle.
-    child.stdout = Some(stdout.into_inner());
-    Serve { child, addr }
+fn start(config: &std::path::Path, listen: &str) -> Process {
+    let config = config.to_str().expect("a UTF-8 temporary path");
+    Process::start(&[
+        "serve",
+        "--no-realtime",
+        "--json",
+        "--listen",
+        listen,
+        "--config",
+        config,
+    ])
 }
 
 /// SIGINT, then the JSON summary and the log.
-fn interrupt(mut s: Serve) -> (serde_json::Value, String) {
-    // SAFETY: signalling our own child.
-    unsafe {
-        libc::kill(s.child.id() as i32, libc::SIGINT);
-    }
-    let status = s.child.wait().unwrap();
-    assert!(status.success(), "server exited with {status}");
-    let mut out = String::new();
-    s.child
-        .stdout
-        .take()
-        .unwrap()
-        .read_to_string(&mut out)
-        .unwrap();
-    let mut err = String::new();
-    s.child
-        .stderr
-        .take()
-        .unwrap()
-        .read_to_string(&mut err)
-        .unwrap();
-    let v = serde_json::from_str(out.trim()).unwrap_or_else(|e| panic!("{e}: {out:?}"));
-    (v, err)
+fn interrupt(s: Process) -> (serde_json::Value, String) {
+    let e = s.interrupt();
+    let v =
+        serde_json::from_str(e.stdout.trim()).unwrap_or_else(|err| panic!("{err}: {:?}", e.stdout));
+    (v, e.stderr)
 }
 
 /// Welds with a kill -9 of the server at cycle `kill_at` and a restart on the same port;
@@ -92,18 +50,16 @@ fn weld_with_a_server_crash(state: bool, kill_at: u64) -> (Outcome, serde_json::
     let first = start(&config, "127.0.0.1:0");
     let addr = first.addr;
     let sent = Arc::new(AtomicU64::new(0));
-    let second: Arc<Mutex<Option<Serve>>> = Arc::new(Mutex::new(None));
+    let second: Arc<Mutex<Option<Process>>> = Arc::new(Mutex::new(None));
     let killer = {
         let sent = sent.clone();
         let second = second.clone();
         let config = config.clone();
         std::thread::spawn(move || {
-            let mut first = first;
             while sent.load(Ordering::Relaxed) < kill_at {
                 std::thread::sleep(Duration::from_millis(1));
             }
-            first.child.kill().unwrap();
-            first.child.wait().unwrap();
+            first.kill();
             let s = start(&config, &addr.to_string());
             assert_eq!(s.addr, addr);
             *second.lock().unwrap() = Some(s);

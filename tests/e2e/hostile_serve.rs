@@ -2,61 +2,22 @@
 //! foreign and ignored datagrams leave (at most one per summary interval each, the first at
 //! once), and `fsw-rsi proxy` on the command line between `fsw-rsi sim` and the server.
 
-use std::io::{BufRead, BufReader, Read};
-use std::net::{SocketAddr, UdpSocket};
-use std::process::{Child, Command, Stdio};
+use std::net::UdpSocket;
+use std::process::Command;
 use std::time::Duration;
 
 use rsi_proto::protocol::{EthernetConfig, Root};
 
-use crate::support::BIN;
+use crate::support::{BIN, Process};
 
-struct Proc {
-    child: Child,
-    addr: SocketAddr,
-    stdout: BufReader<std::process::ChildStdout>,
+fn start(args: &[&str]) -> Process {
+    Process::start(args)
 }
 
-/// Starts `fsw-rsi ARGS` and reads the address from its first stdout line.
-fn start(args: &[&str]) -> Proc {
-    let mut child = Command::new(BIN)
-        .args(args)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("start fsw-rsi");
-    let mut stdout = BufReader::new(child.stdout.take().unwrap());
-    let mut line = String::new();
-    stdout.read_line(&mut line).unwrap();
-    let addr = line
-        .split_whitespace()
-        .find_map(|w| w.trim_end_matches(',').parse().ok())
-        .unwrap_or_else(|| panic!("no address in {line:?}"));
-    Proc {
-        child,
-        addr,
-        stdout,
-    }
-}
-
-/// SIGINT; returns (stdout after the first line, stderr).
-fn interrupt(mut p: Proc) -> (String, String) {
-    // SAFETY: signalling our own child.
-    unsafe {
-        libc::kill(p.child.id() as i32, libc::SIGINT);
-    }
-    let status = p.child.wait().unwrap();
-    assert!(status.success(), "exited with {status}");
-    let mut out = String::new();
-    p.stdout.read_to_string(&mut out).unwrap();
-    let mut err = String::new();
-    p.child
-        .stderr
-        .take()
-        .unwrap()
-        .read_to_string(&mut err)
-        .unwrap();
-    (out, err)
+/// SIGINT; returns (stdout, stderr).
+fn interrupt(p: Process) -> (String, String) {
+    let e = p.interrupt();
+    (e.stdout, e.stderr)
 }
 
 fn telegram(ipoc: u64, x: f64) -> Vec<u8> {
@@ -82,7 +43,9 @@ fn rejected_foreign_and_ignored_datagrams_are_logged_once_per_interval() {
         "--json",
     ]);
     let controller = UdpSocket::bind("127.0.0.1:0").unwrap();
-    let intruder = UdpSocket::bind("127.0.0.1:0").unwrap();
+    // Another host (all of 127/8 is loopback): a new port of the controller's own host would
+    // be taken for the controller restarted.
+    let intruder = UdpSocket::bind("127.0.0.2:0").unwrap();
     controller
         .set_read_timeout(Some(Duration::from_secs(2)))
         .unwrap();

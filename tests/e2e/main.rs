@@ -13,5 +13,6 @@ mod faults_network;
 mod faults_server_restart;
 mod hostile_serve;
 mod record_replay;
+mod serve_controller;
 mod serve_loopback;
 mod shipped_config;

@@ -52,3 +52,37 @@ fn bad_settings_name_the_key() {
         .to_string();
     assert!(e.contains("listen") && e.contains("line 1"), "{e}");
 }
+
+/// The example systemd unit: its ExecStart is a valid `fsw-rsi serve` command line, it stops
+/// with SIGTERM (which ramps out) and leaves the server more than the ramp-out plus one second
+/// of the shipped settings before SIGKILL.
+#[test]
+fn the_systemd_unit_runs_serve_and_leaves_time_for_the_ramp_out() {
+    let text = std::fs::read_to_string(format!("{ROOT}/config/fsw-rsi.service")).unwrap();
+    let value = |key: &str| {
+        text.lines()
+            .find_map(|l| l.strip_prefix(&format!("{key}=")))
+            .unwrap_or_else(|| panic!("no {key}= in the unit"))
+            .trim()
+            .to_string()
+    };
+    assert_eq!(value("KillSignal"), "SIGTERM");
+    let exec = value("ExecStart");
+    let mut words = exec.split_whitespace();
+    assert!(words.next().unwrap().ends_with("/fsw-rsi"));
+    let args: Vec<&str> = words.collect();
+    assert_eq!(args.first(), Some(&"serve"), "{exec}");
+    // clap checks every option before printing the help: unknown options fail.
+    let out = std::process::Command::new(crate::support::BIN)
+        .args(&args)
+        .arg("--help")
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{exec}: {}", String::from_utf8_lossy(&out.stderr));
+    let settings =
+        ServeSettings::load(std::path::Path::new(&format!("{ROOT}/config/rsi-server.toml")))
+            .unwrap();
+    let grace_s = 0.012 * f64::from(settings.envelope.ramp_out_cycles) + 1.0;
+    let stop_s: f64 = value("TimeoutStopSec").parse().unwrap();
+    assert!(stop_s > grace_s, "TimeoutStopSec {stop_s} s <= {grace_s} s");
+}

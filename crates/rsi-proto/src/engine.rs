@@ -329,6 +329,21 @@ enum Phase {
 
 const ZERO: PerAxis<f64> = PerAxis::splat(0.0);
 
+/// `d` rounded to a multiple of 1/`scale` (to nearest), or towards zero when the nearest one
+/// is not `allowed` (a limit); the result prints exactly at that many decimals.
+fn quantize(d: f64, scale: f64, allowed: impl Fn(f64) -> bool) -> f64 {
+    let nearest = (d * scale).round() / scale;
+    if allowed(nearest) {
+        return nearest;
+    }
+    let toward_zero = (d * scale).trunc() / scale;
+    if allowed(toward_zero) {
+        toward_zero
+    } else {
+        0.0
+    }
+}
+
 /// The correction engine. See the module documentation for the envelope.
 #[derive(Debug, Clone)]
 pub struct Engine {
@@ -357,6 +372,9 @@ pub struct Engine {
     resume: Option<EngineSnapshot>,
     /// A plan to use from the next session start.
     pending: Option<(PlanEvaluator, EngineConfig)>,
+    /// 10^decimals of the values on the wire (relative mode sends increments the controller
+    /// adds as printed): `None` sends them unrounded.
+    wire_scale: Option<f64>,
 }
 
 fn sanitize(config: &mut EngineConfig) {
@@ -393,7 +411,17 @@ impl Engine {
             replied: false,
             resume: None,
             pending: None,
+            wire_scale: None,
         }
+    }
+
+    /// The decimals the values are written with (the session core's `decimals`). In
+    /// relative mode each increment is rounded to them and the rounded value is what the
+    /// engine adds up, as the controller adds the printed values: the rounding is carried to
+    /// the next cycle instead of being lost (an increment below half the last digit would
+    /// otherwise print as 0 forever).
+    pub fn set_wire_decimals(&mut self, decimals: u8) {
+        self.wire_scale = (decimals <= 15).then(|| 10f64.powi(i32::from(decimals)));
     }
 
     /// Tells the engine which axes the controller holds on a missing reply (`HOLDON=1` of the
@@ -454,11 +482,20 @@ impl Engine {
         !matches!(self.phase, Phase::Idle)
     }
 
-    /// Whether a stop was requested and the correction is back at zero.
+    /// The total correction after the last answered cycle (zero before any), mm / degrees.
+    pub fn last_total(&self) -> PerAxis<f64> {
+        self.total
+    }
+
+    /// Whether a stop was requested and the correction is back at zero: the ramp-out's
+    /// cycles are done and the total is zero on every axis (a ramp-out faster than the
+    /// per-cycle limit allows takes longer than `ramp_out_cycles`).
     pub fn stopped(&self) -> bool {
         match self.phase {
             Phase::Idle => self.stop_requested,
-            Phase::Stopping { cycle, .. } => cycle >= u64::from(self.config.ramp_out_cycles),
+            Phase::Stopping { cycle, .. } => {
+                cycle >= u64::from(self.config.ramp_out_cycles) && self.total.all(|v| *v == 0.0)
+            }
             Phase::Running { .. } => false,
         }
     }
@@ -521,13 +558,14 @@ impl Engine {
     /// `Delay` count `delay`, continues it: its `Delay` count grew by the cycles in between
     /// (or one more, if our last reply was missed too). Without a `Delay` count nothing is
     /// resumed: a controller that switched RSI off and on again would look the same.
+    ///
+    /// `steps` 0 is a repeat of the saved session's last telegram (the controller resends it
+    /// when our reply was missed): its count grew by one, or not at all if it resends anyway.
     fn continues(snap: &EngineSnapshot, steps: u64, delay: Option<u64>) -> bool {
         let (Some(d), Some(d0)) = (delay, snap.last_delay) else {
             return false;
         };
-        let Some(missed) = steps.checked_sub(1) else {
-            return false;
-        };
+        let missed = steps.saturating_sub(1);
         matches!(d.checked_sub(d0), Some(dd) if dd == missed || dd == missed + 1)
     }
 
@@ -772,6 +810,11 @@ impl Engine {
                     d = (applied[axis] + d).clamp(-lim.total, lim.total) - applied[axis];
                     if !d.is_finite() {
                         d = 0.0;
+                    }
+                    if let Some(scale) = self.wire_scale {
+                        d = quantize(d, scale, |q| {
+                            q.abs() <= lim.per_cycle && (applied[axis] + q).abs() <= lim.total
+                        });
                     }
                     inc[axis] = d;
                     self.sent_sum[axis] += d;

@@ -30,7 +30,7 @@ pub const MAX_IPOC_STEP: u64 = 12;
 pub enum Continuity {
     /// No session was running: this telegram starts one. `continues_ended` is the number of
     /// learned steps it is ahead of the last telegram of the ended (or saved) session, when it
-    /// continues that session's clock within the restart gap.
+    /// continues that session's clock within the restart gap (0: it repeats that telegram).
     Start {
         /// Steps ahead of the ended session's last IPOC, if it continues it.
         continues_ended: Option<u64>,
@@ -115,11 +115,11 @@ impl IpocTracker {
     /// Judges one telegram's IPOC and updates the session's clock.
     pub fn observe(&mut self, ipoc: u64) -> IpocVerdict {
         let Some(clock) = self.current else {
-            let continues_ended = self.ended.and_then(|e| {
-                e.steps_to(ipoc, self.gap)
-                    .filter(|&s| s >= 1)
-                    .map(|s| (e, s))
-            });
+            // Steps 0: the telegram repeats the ended session's last IPOC (a controller that
+            // resends a telegram whose reply it missed, as the public simulators do after 1 s).
+            let continues_ended = self
+                .ended
+                .and_then(|e| e.steps_to(ipoc, self.gap).map(|s| (e, s)));
             self.current = Some(Clock {
                 last: ipoc,
                 step: continues_ended.and_then(|(e, _)| e.step),
@@ -281,6 +281,14 @@ mod tests {
             }
         );
         assert_eq!(t.step(), Some(4));
+        t.end();
+        // The same IPOC again (a resend after a missed reply): it continues it, 0 steps on.
+        assert_eq!(
+            answer(&mut t, 116),
+            Continuity::Start {
+                continues_ended: Some(0)
+            }
+        );
         t.end();
         // Too far ahead: a new session that does not continue it.
         assert_eq!(

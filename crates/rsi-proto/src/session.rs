@@ -3,8 +3,11 @@
 //! joins the protocol codec (driven by the controller's `RSI_EthernetConfig.xml`), the IPOC
 //! tracker and the correction [`Engine`], and makes every decision the I/O shell used to:
 //!
-//! - **which sender is the controller**: [`PeerPolicy::controller`]; a session is locked to the
-//!   address that started it, other senders are [`Handled::Foreign`] and leave it untouched;
+//! - **which sender is the controller**: [`PeerPolicy::controller`]. With `controller = IP`
+//!   the controller is that host, on any port; with `any` a session is locked to the address
+//!   that started it, and a new port of the same host takes it over once its second telegram
+//!   confirms it (a restarted controller or simulator sends from a new port). Other senders
+//!   are [`Handled::Foreign`] and leave the session untouched;
 //! - **when a session has ended**: no telegram for [`PeerPolicy::session_timeout`] (checked on
 //!   every datagram and by [`RsiCore::handle_timeout`]); the ended session can be resumed by
 //!   the next telegram that continues its IPOC and Delay count;
@@ -24,7 +27,7 @@ use plan::{Axis, PerAxis, PlanEvaluator};
 
 use crate::engine::{CycleInput, CycleOutput, Engine, EngineConfig, EngineSnapshot};
 pub use crate::ipoc::Ignored;
-use crate::ipoc::{IpocTracker, IpocVerdict};
+use crate::ipoc::{Continuity, IpocTracker, IpocVerdict};
 use crate::protocol::{EthernetConfig, Root, SlotId, TelegramError, Values, WriteError};
 use crate::state::SessionSnapshot;
 use crate::time::Timestamp;
@@ -163,6 +166,9 @@ pub enum CoreEvent {
     /// A plan offered with [`RsiCore::offer_plan`] was taken (no session active); it takes
     /// effect at the next session start.
     PlanTaken,
+    /// A controller restarted on a new port of the session's host (confirmed by its second
+    /// telegram) took the session over.
+    TakenOver,
 }
 
 /// Counts of what the session has seen.
@@ -186,6 +192,8 @@ pub struct CoreCounters {
     pub foreign: u64,
     /// Sessions that ended by a timeout.
     pub sessions_timed_out: u64,
+    /// Sessions taken over by a restarted controller from a new port of the same host.
+    pub takeovers: u64,
 }
 
 /// A plan checked against the controller's config, ready to take effect at the next session
@@ -293,6 +301,13 @@ pub struct RsiCore {
     delay: Option<SlotId>,
     /// The controller the running session is locked to.
     peer: Option<SocketAddr>,
+    /// The controller of the session that ended last (a resumed session must come from it).
+    ended_peer: Option<SocketAddr>,
+    /// `controller = any`: a telegram from a new port of the session's host, waiting for the
+    /// next one from there to confirm a restart (address, IPOC).
+    takeover: Option<(SocketAddr, u64)>,
+    /// When a stop was requested.
+    stop_at: Option<Timestamp>,
     /// When the session's last telegram came.
     last_rx: Timestamp,
     /// A plan offered during a session, taken when it ends.
@@ -344,6 +359,7 @@ impl RsiCore {
         let ipoc = IpocTracker::new(engine.restart_gap_cycles);
         let mut engine = Engine::new(plan, engine);
         engine.set_controller_holds(holds);
+        engine.set_wire_decimals(config.decimals);
         Ok(Self {
             engine,
             ipoc,
@@ -357,6 +373,9 @@ impl RsiCore {
             applied,
             delay,
             peer: None,
+            ended_peer: None,
+            takeover: None,
+            stop_at: None,
             last_rx: Timestamp::ZERO,
             queued: None,
             plan_sha256: None,
@@ -445,14 +464,38 @@ impl RsiCore {
         &self.ipoc
     }
 
-    /// Asks the engine to ramp out.
-    pub fn request_stop(&mut self) {
+    /// Asks for a ramp-out at `now`: the correction goes to zero over the engine's
+    /// `ramp_out_cycles`; see [`RsiCore::finished`].
+    pub fn request_stop(&mut self, now: Timestamp) {
         self.engine.request_stop();
+        self.stop_at.get_or_insert(now);
     }
 
     /// Whether a stop was requested and the correction is back at zero.
     pub fn stopped(&self) -> bool {
         self.engine.stopped()
+    }
+
+    /// How long a stop may wait for the controller to take the ramp-out: the ramp-out at the
+    /// longest real cycle (12 ms) plus one second.
+    pub fn stop_grace(&self) -> Duration {
+        Duration::from_millis(12) * self.engine.config().ramp_out_cycles + Duration::from_secs(1)
+    }
+
+    /// After a stop request: whether the shell may end. True once the correction is back at
+    /// zero, when no session is active (no controller to ramp out for), or when the stop has
+    /// waited [`RsiCore::stop_grace`] (a controller that stopped answering: the last value
+    /// sent may then be non-zero, see [`RsiCore::last_sent`]).
+    pub fn finished(&self, now: Timestamp) -> bool {
+        let Some(at) = self.stop_at else {
+            return false;
+        };
+        self.stopped() || self.peer.is_none() || now.saturating_since(at) >= self.stop_grace()
+    }
+
+    /// The total correction of the last reply written (zero before any), mm / degrees.
+    pub fn last_sent(&self) -> PerAxis<f64> {
+        self.engine.last_total()
     }
 
     /// The controller the running session is locked to; `None` when no session is active.
@@ -470,8 +513,21 @@ impl RsiCore {
     pub fn end_session(&mut self) {
         self.engine.end_session();
         self.ipoc.end();
+        if self.peer.is_some() {
+            self.ended_peer = self.peer;
+        }
         self.peer = None;
+        self.takeover = None;
         self.take_queued_plan();
+    }
+
+    /// Whether `from` is the controller of `other` (the same address, or with
+    /// `controller = IP` the same host).
+    fn same_controller(&self, other: SocketAddr, from: SocketAddr) -> bool {
+        match self.policy.controller {
+            ControllerFilter::Only(_) => other.ip() == from.ip(),
+            ControllerFilter::Any => other == from,
+        }
     }
 
     /// Ends the session if the controller has been silent for the session timeout at `now`;
@@ -504,14 +560,6 @@ impl RsiCore {
         &self.counters
     }
 
-    fn is_controller(&self, from: SocketAddr) -> bool {
-        let allowed = match self.policy.controller {
-            ControllerFilter::Only(ip) => from.ip() == ip,
-            ControllerFilter::Any => true,
-        };
-        allowed && self.peer.is_none_or(|p| p == from)
-    }
-
     /// Handles one datagram that arrived at `now` from `from`; on [`Handled::Reply`] the reply
     /// is in `out` (cleared first; reuse it across calls so that no allocation happens per
     /// cycle), to be sent to `from`.
@@ -525,7 +573,16 @@ impl RsiCore {
         self.counters.datagrams += 1;
         out.clear();
         self.handle_timeout(now);
-        if !self.is_controller(from) {
+        let allowed = match self.policy.controller {
+            ControllerFilter::Only(ip) => from.ip() == ip,
+            ControllerFilter::Any => true,
+        };
+        // With `controller = any`, a new port of the session's host is the controller
+        // restarted (a simulator comes back on a new port): it takes over once confirmed.
+        let new_port = self
+            .peer
+            .is_some_and(|p| !self.same_controller(p, from) && p.ip() == from.ip());
+        if !allowed || (self.peer.is_some_and(|p| !self.same_controller(p, from)) && !new_port) {
             self.counters.foreign += 1;
             return Handled::Foreign;
         }
@@ -574,6 +631,28 @@ impl RsiCore {
                 }
             }
         };
+        if new_port {
+            let window = self.ipoc.gap().saturating_mul(crate::ipoc::MAX_IPOC_STEP);
+            match self.takeover {
+                Some((addr, c)) if addr == from && ipoc > c && ipoc - c <= window => {
+                    // Confirmed: the old session ends; this telegram starts the new one (or
+                    // resumes the old one if its IPOC and Delay count continue it).
+                    self.takeover = None;
+                    self.counters.takeovers += 1;
+                    self.events.push(CoreEvent::TakenOver);
+                    self.end_session();
+                    self.ended_peer = Some(from);
+                }
+                _ => {
+                    self.takeover = Some((from, ipoc));
+                    self.counters.ignored_unconfirmed += 1;
+                    return Handled::Ignored {
+                        ipoc,
+                        reason: Ignored::Unconfirmed,
+                    };
+                }
+            }
+        }
         let continuity = match self.ipoc.observe(ipoc) {
             IpocVerdict::Answer(c) => c,
             IpocVerdict::Ignore(reason) => {
@@ -586,7 +665,22 @@ impl RsiCore {
                 return Handled::Ignored { ipoc, reason };
             }
         };
+        // A session resumes only with its own controller.
+        let continuity = match continuity {
+            Continuity::Start {
+                continues_ended: Some(_),
+            } if self
+                .ended_peer
+                .is_some_and(|p| !self.same_controller(p, from)) =>
+            {
+                Continuity::Start {
+                    continues_ended: None,
+                }
+            }
+            c => c,
+        };
         self.peer = Some(from);
+        self.takeover = None;
         self.last_rx = now;
         let output = self.engine.step(&input, continuity);
         if output.flags.plan_swapped {

@@ -143,6 +143,45 @@ pub struct ServerSummary {
     pub engine: rsi_proto::engine::EngineCounters,
     /// Receive-to-send time.
     pub turnaround: Turnaround,
+    /// How a stop request ended, if there was one.
+    pub stop: Option<StopOutcome>,
+}
+
+/// How a stop request ended.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
+pub struct StopOutcome {
+    /// Whether the correction ramped out to zero before the loop ended.
+    pub ramped_out: bool,
+    /// Whether a second request ended the ramp-out at once.
+    pub aborted: bool,
+    /// The total correction of the last reply sent (x, y, z mm, A, B, C degrees): non-zero
+    /// when the controller stopped answering before the ramp-out ended, or it was aborted.
+    pub last_sent: plan::PerAxis<f64>,
+}
+
+/// A stop request from outside the loop (a signal handler): the number of requests so far.
+/// The first asks for a ramp-out; a second ends the loop at once.
+pub trait StopSignal {
+    /// Requests so far.
+    fn requests(&self) -> u32;
+}
+
+impl StopSignal for AtomicBool {
+    fn requests(&self) -> u32 {
+        u32::from(self.load(Ordering::Relaxed))
+    }
+}
+
+impl StopSignal for std::sync::atomic::AtomicU32 {
+    fn requests(&self) -> u32 {
+        self.load(Ordering::Relaxed)
+    }
+}
+
+impl<T: StopSignal + ?Sized> StopSignal for Arc<T> {
+    fn requests(&self) -> u32 {
+        (**self).requests()
+    }
 }
 
 impl std::fmt::Display for ServerSummary {
@@ -182,7 +221,38 @@ impl std::fmt::Display for ServerSummary {
             f,
             "turnaround receive->send: min {:.1} µs, median {:.1} µs, p99 {:.1} µs, max {:.1} µs ({} replies)",
             t.min_us, t.median_us, t.p99_us, t.max_us, t.count
-        )
+        )?;
+        if let Some(stop) = &self.stop {
+            if stop.ramped_out {
+                write!(f, "\nstop: the correction ramped out to zero")?;
+            } else {
+                let why = if stop.aborted {
+                    "a second stop request ended the ramp-out"
+                } else {
+                    "the controller stopped answering before the ramp-out ended"
+                };
+                write!(
+                    f,
+                    "\nWARNING: stop: {why}; the controller may hold the last value sent: {}",
+                    format_correction(&stop.last_sent)
+                )?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A correction as `y -2.6530 mm, z -7.2920 mm, b 0.1860 deg` (non-zero axes; `zero` if none).
+pub fn format_correction(v: &plan::PerAxis<f64>) -> String {
+    let parts: Vec<String> = v
+        .iter()
+        .filter(|(_, x)| **x != 0.0)
+        .map(|(a, x)| format!("{a} {x:.4} {}", a.unit()))
+        .collect();
+    if parts.is_empty() {
+        "zero".into()
+    } else {
+        parts.join(", ")
     }
 }
 
@@ -359,9 +429,14 @@ impl Server {
     /// sender, sends the reply, writes the state file, logs and counts: every decision (who
     /// the controller is, when a session ended, when a plan takes effect, what to answer) is
     /// the core's.
-    pub fn run(
+    ///
+    /// `shutdown` counts stop requests: the first starts the ramp-out (logged with the value it
+    /// starts from); the loop ends when the correction is back at zero, when no controller is
+    /// there, or after the ramp-out plus one second ([`RsiCore::finished`]); a second request
+    /// ends it at once. The summary's `stop` says how it ended.
+    pub fn run<S: StopSignal + ?Sized>(
         mut self,
-        shutdown: &AtomicBool,
+        shutdown: &S,
         mut on_datagram: impl FnMut(Direction, SocketAddr, &[u8], Instant),
     ) -> Result<ServerSummary, ServerError> {
         let mut buf = vec![0u8; 65536];
@@ -379,12 +454,29 @@ impl Server {
         let stamp = |t: Instant| Timestamp::from_duration(t.saturating_duration_since(epoch));
         let mut last_summary = Instant::now();
         let mut stopping = false;
+        let mut aborted = false;
         loop {
-            if shutdown.load(Ordering::Relaxed) && !stopping {
+            let requests = shutdown.requests();
+            if requests >= 1 && !stopping {
                 stopping = true;
-                self.core.request_stop();
+                self.core.request_stop(stamp(Instant::now()));
+                if self.core.session_active() {
+                    tracing::info!(
+                        ramp_out_cycles = self.core.engine().config().ramp_out_cycles,
+                        "stop requested: ramping out from {} (a second stop request ends at once)",
+                        format_correction(&self.core.last_sent())
+                    );
+                }
             }
-            if stopping && (self.core.stopped() || !self.core.session_active()) {
+            if stopping && requests >= 2 {
+                aborted = true;
+                tracing::warn!(
+                    "second stop request: ending now, without finishing the ramp-out; the controller may hold {}",
+                    format_correction(&self.core.last_sent())
+                );
+                break;
+            }
+            if stopping && self.core.finished(stamp(Instant::now())) {
                 break;
             }
             while let Ok(swap) = self.swaps_rx.try_recv() {
@@ -496,6 +588,23 @@ impl Server {
             }
         }
         summary.fill_from(&self.core);
+        if stopping {
+            let last_sent = self.core.last_sent();
+            let ramped_out = !aborted && last_sent.all(|v| *v == 0.0);
+            if ramped_out {
+                tracing::info!("stop: the correction ramped out to zero");
+            } else if !aborted {
+                tracing::warn!(
+                    "stop: the controller stopped answering before the ramp-out ended; it may hold {}",
+                    format_correction(&last_sent)
+                );
+            }
+            summary.stop = Some(StopOutcome {
+                ramped_out,
+                aborted,
+                last_sent,
+            });
+        }
         summary.turnaround = if hist.is_empty() {
             Turnaround::default()
         } else {
@@ -521,6 +630,10 @@ impl Server {
                 CoreEvent::PlanTaken => tracing::info!(
                     plan = self.core.taken_plan_sha256().unwrap_or("?"),
                     "new plan taken (no session active): it takes effect at the next session start"
+                ),
+                CoreEvent::TakenOver => tracing::info!(
+                    controller = ?self.core.peer(),
+                    "a controller restarted on a new port of the same host: it takes the session over"
                 ),
             }
         }

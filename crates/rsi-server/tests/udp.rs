@@ -95,7 +95,17 @@ impl Running {
 }
 
 fn socket() -> UdpSocket {
-    let s = UdpSocket::bind("127.0.0.1:0").unwrap();
+    socket_on("127.0.0.1")
+}
+
+/// A socket on another loopback host (all of 127/8 is loopback): a new port of the
+/// controller's own host would be taken for the controller restarted.
+fn intruder_socket() -> UdpSocket {
+    socket_on("127.0.0.2")
+}
+
+fn socket_on(ip: &str) -> UdpSocket {
+    let s = UdpSocket::bind(format!("{ip}:0")).unwrap();
     s.set_read_timeout(Some(Duration::from_secs(2))).unwrap();
     s
 }
@@ -137,7 +147,7 @@ fn oversized_datagrams_up_to_64_kib() {
 fn a_foreign_address_is_dropped_and_the_session_is_untouched() {
     let server = serve(ControllerFilter::Any);
     let controller = socket();
-    let intruder = socket();
+    let intruder = intruder_socket();
     intruder
         .set_read_timeout(Some(Duration::from_millis(200)))
         .unwrap();
@@ -173,7 +183,7 @@ fn a_foreign_address_is_dropped_and_the_session_is_untouched() {
 fn a_burst_of_ten_thousand_datagrams_in_a_second() {
     let server = serve(ControllerFilter::Any);
     let controller = socket();
-    let intruder = socket();
+    let intruder = intruder_socket();
     controller
         .set_read_timeout(Some(Duration::from_millis(500)))
         .unwrap();
