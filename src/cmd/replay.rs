@@ -49,7 +49,15 @@ pub struct ReplayArgs {
 }
 
 pub fn replay(args: ReplayArgs) -> anyhow::Result<()> {
-    let capture = capture::read_capture_file(&args.file)?;
+    // A rotated recording (FILE, FILE.1, ...) is read as one session from its first file.
+    let (capture, files) = capture::read_capture_series(&args.file)?;
+    if files.len() > 1 {
+        eprintln!(
+            "{}: a rotated recording of {} files, replayed as one session",
+            args.file.display(),
+            files.len()
+        );
+    }
     let session =
         extract_session(&capture, args.port).with_context(|| format!("{}", args.file.display()))?;
     if let Some(to) = args.to {
@@ -62,7 +70,11 @@ pub fn replay(args: ReplayArgs) -> anyhow::Result<()> {
     if let Some(p) = &args.ethernet_config {
         settings.ethernet_config = Some(p.clone());
     }
-    let mut core = settings.load_session()?.core;
+    let built = settings.load_session()?;
+    for w in built.ethernet.warnings() {
+        tracing::warn!("{w}");
+    }
+    let mut core = built.core;
     let t0 = Instant::now();
     let report = replay_in_process(&session, &mut core, args.tolerance);
     let elapsed = t0.elapsed();

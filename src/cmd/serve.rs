@@ -71,6 +71,9 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<()> {
         settings.realtime.lock_memory = false;
     }
     let session = settings.load_session()?;
+    for w in session.ethernet.warnings() {
+        tracing::warn!("{w}");
+    }
     let ethernet_name = session.ethernet.source_name().to_string();
     let fallback_ip = session.ethernet.ip_addr();
     let engine = session.core.engine().config().clone();
@@ -160,6 +163,7 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<()> {
                     match dir {
                         Direction::FromController => r.received(peer, bytes, t),
                         Direction::ToController => r.sent(peer, bytes, t),
+                        Direction::StopRequested => r.event(t, rsi_server::replay::STOP_EVENT),
                     };
                 }
             });
@@ -182,6 +186,7 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<()> {
         if let Some(r) = &recorded {
             v["recorded"] = serde_json::json!({
                 "datagrams": r.datagrams_written,
+                "events": r.events_written,
                 "dropped": r.dropped,
                 "unwritten": r.unwritten,
                 "files": r.files,

@@ -81,6 +81,9 @@ impl CellArgs {
         let mut cfg = SimConfig::paper();
         if let Some(p) = &self.ethernet_config {
             cfg.ethernet = EthernetConfig::load(p)?;
+            for w in cfg.ethernet.warnings() {
+                tracing::warn!("{w}");
+            }
         }
         anyhow::ensure!(
             self.stiffness_error.is_finite() && self.stiffness_error > -1.0,

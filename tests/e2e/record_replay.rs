@@ -199,3 +199,89 @@ fn replay_to_a_running_server_measures_every_reply() {
     assert_eq!(v["turnaround"]["count"], v["replies"]);
     assert!(v["turnaround"]["median_us"].as_f64().unwrap() > 0.0);
 }
+
+/// A session stopped with Ctrl-C mid-weld replays without a mismatch: the stop request is in
+/// the recording (the comment of the first telegram after it) and the replay applies it there
+/// (issue 11, item 7; before, the ramp-out gave hundreds of mismatches).
+#[test]
+fn a_session_stopped_mid_weld_replays_with_its_stop_request() {
+    let dir = tempfile::tempdir().unwrap();
+    let rec = dir.path().join("stopped.pcapng");
+    let server = ServeProcess::start(&["--json", "--record", rec.to_str().unwrap()]);
+    let addr = server.addr.to_string();
+    let sim = std::process::Command::new(BIN)
+        .args([
+            "sim",
+            "--server",
+            &addr,
+            "--reply-timeout-ms",
+            "1000",
+            "--json",
+        ])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // Mid-weld: at the paper's speed the weld is 12,840 cycles, several seconds in fast pace.
+    std::thread::sleep(std::time::Duration::from_secs(1));
+    let ended = server.0.interrupt();
+    let mut sim = sim;
+    let _ = sim.kill();
+    let _ = sim.wait();
+    let v: serde_json::Value = serde_json::from_str(ended.stdout.trim()).unwrap();
+    assert_eq!(v["stop"]["ramped_out"], true, "{v}");
+    assert_eq!(v["recorded"]["events"], 1, "{v}");
+    let o = run(&["replay", rec.to_str().unwrap(), "--json"]);
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout)
+        .unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&o.stderr)));
+    assert!(o.status.success(), "{r}");
+    assert_eq!(r["mismatches"], 0, "{r}");
+    assert_eq!(r["stop_requests"], 1, "{r}");
+    assert!(
+        r["compared"].as_u64().unwrap() > 250,
+        "the ramp-out was compared: {r}"
+    );
+}
+
+/// A rotated recording replays as one session from its first file; a later file alone is an
+/// error naming the first (issue 11, item 7).
+#[test]
+fn a_rotated_recording_replays_as_one_session() {
+    let dir = tempfile::tempdir().unwrap();
+    let rec = dir.path().join("rotated.pcapng");
+    let server = ServeProcess::start(&[
+        "--json",
+        "--record",
+        rec.to_str().unwrap(),
+        "--record-rotate-mb",
+        "1",
+    ]);
+    let addr = server.addr.to_string();
+    let o = run(&[
+        "sim",
+        "--server",
+        &addr,
+        "--speed",
+        "1500",
+        "--reply-timeout-ms",
+        "1000",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_str(server.interrupt().trim()).unwrap();
+    let files = v["recorded"]["files"].as_array().unwrap().len();
+    assert!(files >= 2, "rotated into {files} files: {v}");
+    let o = run(&["replay", rec.to_str().unwrap(), "--json"]);
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(o.status.success(), "{r}");
+    assert_eq!(r["mismatches"], 0, "{r}");
+    assert_eq!(r["recorded_without_produced"], 0, "{r}");
+    assert_eq!(r["telegrams"], v["received"], "{r} {v}");
+    let second = dir.path().join("rotated.1.pcapng");
+    let o = run(&["replay", second.to_str().unwrap()]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("segment 1") && err.contains("rotated.pcapng"),
+        "{err}"
+    );
+}

@@ -78,10 +78,15 @@ fn the_systemd_unit_runs_serve_and_leaves_time_for_the_ramp_out() {
         .arg("--help")
         .output()
         .unwrap();
-    assert!(out.status.success(), "{exec}: {}", String::from_utf8_lossy(&out.stderr));
-    let settings =
-        ServeSettings::load(std::path::Path::new(&format!("{ROOT}/config/rsi-server.toml")))
-            .unwrap();
+    assert!(
+        out.status.success(),
+        "{exec}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let settings = ServeSettings::load(std::path::Path::new(&format!(
+        "{ROOT}/config/rsi-server.toml"
+    )))
+    .unwrap();
     let grace_s = 0.012 * f64::from(settings.envelope.ramp_out_cycles) + 1.0;
     let stop_s: f64 = value("TimeoutStopSec").parse().unwrap();
     assert!(stop_s > grace_s, "TimeoutStopSec {stop_s} s <= {grace_s} s");

@@ -182,6 +182,20 @@ pub enum CaptureError {
         /// The content error.
         source: Box<CaptureError>,
     },
+    /// A later file of a rotated recording was given where its first file is needed.
+    #[error(
+        "{}: this is segment {index} of a rotated recording; give its first file ({}) to read the whole session",
+        path.display(),
+        first.display()
+    )]
+    LaterSegment {
+        /// The file given.
+        path: PathBuf,
+        /// Its segment number (1, 2, ...).
+        index: u32,
+        /// What its first file is probably called.
+        first: PathBuf,
+    },
 }
 
 /// Why a datagram or header could not be written as pcapng.

@@ -53,10 +53,14 @@ pub use decode::{
 };
 pub use error::{CaptureError, RecorderError, WriteError, WriterFailure};
 pub use read::{
-    ByteOrder, Capture, CaptureFormat, CaptureReader, InterfaceInfo, MAX_BLOCK_LEN, MAX_CAPLEN,
-    ReadStats, SectionInfo, TruncationInfo, read_capture, read_capture_file,
+    ByteOrder, Capture, CaptureEvent, CaptureFormat, CaptureReader, InterfaceInfo, MAX_BLOCK_LEN,
+    MAX_CAPLEN, ReadStats, SectionInfo, TruncationInfo, read_capture, read_capture_file,
+    read_capture_series, segment_index,
 };
 pub use recorder::{
-    RecordSummary, Recorder, RecorderHandle, RecorderOptions, RecorderStats, rotated_path,
+    RecordSummary, Recorder, RecorderHandle, RecorderOptions, RecorderStats, SEGMENT_COMMENT,
+    rotated_path,
 };
-pub use write::{IPV4_TTL, MAX_UDP_PAYLOAD, PcapngEncoder, PcapngHeader, PcapngWriter, SNAPLEN};
+pub use write::{
+    IPV4_TTL, MAX_EVENT_TEXT, MAX_UDP_PAYLOAD, PcapngEncoder, PcapngHeader, PcapngWriter, SNAPLEN,
+};

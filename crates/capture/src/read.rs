@@ -26,6 +26,7 @@ const BT_IDB: u32 = 1;
 const BT_PB: u32 = 2;
 const BT_SPB: u32 = 3;
 const BT_EPB: u32 = 6;
+use crate::write::EVENT_PREFIX;
 const NANOS_PER_SEC: u64 = 1_000_000_000;
 
 /// Byte order of a pcap file or a pcapng section.
@@ -167,6 +168,41 @@ pub struct Capture {
     pub stats: ReadStats,
     /// `Some` when the input ends inside a block or record.
     pub truncated: Option<TruncationInfo>,
+    /// Events recorded between the datagrams (see [`crate::PcapngEncoder::encode_event`]),
+    /// in file order.
+    pub events: Vec<CaptureEvent>,
+}
+
+/// Something recorded between two datagrams: the comment of the datagram after it, written by
+/// [`crate::PcapngEncoder::encode_datagram_with_event`] (starting [`EVENT_PREFIX`]; other
+/// packet comments are not events).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct CaptureEvent {
+    /// The index of the datagram it came just before (and is the comment of).
+    pub before: usize,
+    /// That datagram's timestamp, nanoseconds since the Unix epoch.
+    pub timestamp_ns: u64,
+    /// What, without the prefix (UTF-8; invalid sequences replaced).
+    pub text: String,
+}
+
+/// The event text of an EPB's options, if one of its comments starts with [`EVENT_PREFIX`].
+fn event_comment(order: ByteOrder, mut options: &[u8]) -> Option<String> {
+    while options.len() >= 4 {
+        let code = order.u16(arr(options, 0));
+        let len = usize::from(order.u16(arr(options, 2)));
+        let value = options.get(4..4 + len)?;
+        if code == 0 {
+            return None;
+        }
+        if code == 1
+            && let Some(text) = value.strip_prefix(EVENT_PREFIX.as_bytes())
+        {
+            return Some(String::from_utf8_lossy(text).into_owned());
+        }
+        options = options.get(4 + ((len + 3) & !3)..)?;
+    }
+    None
 }
 
 /// Reads a pcap or pcapng capture held in memory.
@@ -187,6 +223,7 @@ pub fn read_capture(bytes: &[u8]) -> Result<Capture, CaptureError> {
         sections: reader.sections,
         stats: reader.stats,
         truncated: reader.truncated,
+        events: reader.events,
     })
 }
 
@@ -201,6 +238,85 @@ pub fn read_capture_file(path: impl AsRef<Path>) -> Result<Capture, CaptureError
         path: path.to_path_buf(),
         source: Box::new(e),
     })
+}
+
+/// The segment number a rotated recording's file names in its section comment
+/// (`segment N of a rotated recording`, see [`crate::SEGMENT_COMMENT`]); `None` for a first or
+/// a lone file.
+pub fn segment_index(capture: &Capture) -> Option<u32> {
+    capture.sections.first()?.comments.iter().find_map(|c| {
+        c.strip_prefix(crate::recorder::SEGMENT_COMMENT)?
+            .split(' ')
+            .next()?
+            .parse()
+            .ok()
+    })
+}
+
+/// Reads a recording that may have been rotated: `path` (its first file) and the files after
+/// it (`name.1.pcapng`, `name.2.pcapng`, ..., see [`crate::rotated_path`]) that say they are
+/// its segments 1, 2, ..., as one capture (datagrams and events in order, sections of every
+/// file). Returns the capture and the files read. A later segment given alone is an error
+/// naming the first file.
+pub fn read_capture_series(
+    path: impl AsRef<Path>,
+) -> Result<(Capture, Vec<std::path::PathBuf>), CaptureError> {
+    let path = path.as_ref();
+    let mut capture = read_capture_file(path)?;
+    if let Some(index) = segment_index(&capture) {
+        return Err(CaptureError::LaterSegment {
+            path: path.to_path_buf(),
+            index,
+            first: first_of_series(path),
+        });
+    }
+    let mut files = vec![path.to_path_buf()];
+    for index in 1u32.. {
+        let next = crate::rotated_path(path, index);
+        if !next.is_file() {
+            break;
+        }
+        let part = read_capture_file(&next)?;
+        if segment_index(&part) != Some(index) {
+            break;
+        }
+        let offset = capture.datagrams.len();
+        capture.events.extend(part.events.into_iter().map(|mut e| {
+            e.before += offset;
+            e
+        }));
+        capture.datagrams.extend(part.datagrams);
+        capture.sections.extend(part.sections);
+        let (a, b) = (&mut capture.stats, part.stats);
+        a.packet_records += b.packet_records;
+        a.udp_datagrams += b.udp_datagrams;
+        a.ipv6 += b.ipv6;
+        a.ipv4_fragments += b.ipv4_fragments;
+        a.ipv4_not_udp += b.ipv4_not_udp;
+        a.not_ip += b.not_ip;
+        a.malformed += b.malformed;
+        a.unsupported_linktype += b.unsupported_linktype;
+        a.other_blocks += b.other_blocks;
+        capture.truncated = part.truncated.or(capture.truncated);
+        files.push(next);
+    }
+    Ok((capture, files))
+}
+
+/// `run.3.pcapng` -> `run.pcapng` (the name a rotated recording's first file has).
+fn first_of_series(path: &Path) -> std::path::PathBuf {
+    let Some(name) = path.file_name().and_then(|n| n.to_str()) else {
+        return path.to_path_buf();
+    };
+    let parts: Vec<&str> = name.split('.').collect();
+    let first = match parts.as_slice() {
+        [stem @ .., index, ext] if !stem.is_empty() && index.parse::<u32>().is_ok() => {
+            format!("{}.{ext}", stem.join("."))
+        }
+        [stem @ .., index] if !stem.is_empty() && index.parse::<u32>().is_ok() => stem.join("."),
+        _ => name.to_string(),
+    };
+    path.with_file_name(first)
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -229,6 +345,7 @@ pub struct CaptureReader<'a> {
     sections: Vec<SectionInfo>,
     stats: ReadStats,
     truncated: Option<TruncationInfo>,
+    events: Vec<CaptureEvent>,
     done: bool,
 }
 
@@ -313,6 +430,7 @@ impl<'a> CaptureReader<'a> {
             sections: Vec::new(),
             stats: ReadStats::default(),
             truncated: None,
+            events: Vec::new(),
             done: false,
         })
     }
@@ -577,6 +695,16 @@ impl<'a> CaptureReader<'a> {
                         ts_offset_s: ts_off,
                     });
                 };
+                if block_type == BT_EPB {
+                    let options = body.get(20 + ((caplen as usize + 3) & !3)..).unwrap_or(&[]);
+                    if let Some(text) = event_comment(order, options) {
+                        self.events.push(CaptureEvent {
+                            before: self.stats.udp_datagrams as usize,
+                            timestamp_ns: ts_ns,
+                            text,
+                        });
+                    }
+                }
                 self.packet(linktype, frame, ts_ns)
             }
             BT_SPB => {
@@ -595,6 +723,11 @@ impl<'a> CaptureReader<'a> {
                 Ok(Step::Skipped)
             }
         }
+    }
+
+    /// Events read so far (see [`Capture::events`]).
+    pub fn events(&self) -> &[CaptureEvent] {
+        &self.events
     }
 
     /// Link type, timestamp units/s and offset (s) of interface `if_id` of the current section.

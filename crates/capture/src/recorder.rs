@@ -38,7 +38,11 @@ use std::net::{Ipv4Addr, SocketAddrV4};
 
 use crate::datagram::DatagramRef;
 use crate::error::{RecorderError, WriteError, WriterFailure};
-use crate::write::{MAX_UDP_PAYLOAD, PcapngHeader, PcapngWriter};
+use crate::write::{MAX_EVENT_TEXT, MAX_UDP_PAYLOAD, PcapngHeader, PcapngWriter};
+
+/// How the section comment of a rotated recording's later files starts: `segment N of a
+/// rotated recording` (N = 1, 2, ...), so that a reader can tell a lone later segment.
+pub const SEGMENT_COMMENT: &str = "segment ";
 
 /// How a [`Recorder`] queues and writes.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -102,6 +106,9 @@ pub struct RecorderStats {
     pub dropped: u64,
     /// Datagrams written to files.
     pub written: u64,
+    /// Events written (as the comment of the datagram after them, see
+    /// [`RecorderHandle::record_event`]).
+    pub events_written: u64,
     /// Bytes written to files, headers included.
     pub bytes_written: u64,
     /// True once the writer thread has stopped on an error or a panic.
@@ -113,6 +120,9 @@ pub struct RecorderStats {
 pub struct RecordSummary {
     /// Datagrams written (one Enhanced Packet Block each).
     pub datagrams_written: u64,
+    /// Events written (each as the comment of the datagram after it, see
+    /// [`RecorderHandle::record_event`]); an event after the last datagram is not written.
+    pub events_written: u64,
     /// Bytes written to all files, headers included.
     pub bytes_written: u64,
     /// The files, in order ([`rotated_path`] names).
@@ -128,8 +138,9 @@ impl fmt::Display for RecordSummary {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(
             f,
-            "{} datagrams ({} bytes) written to {} file(s), {} dropped, {} queued but unwritten",
+            "{} datagrams and {} events ({} bytes) written to {} file(s), {} dropped, {} queued but unwritten",
             self.datagrams_written,
+            self.events_written,
             self.bytes_written,
             self.files.len(),
             self.dropped,
@@ -159,6 +170,8 @@ struct Slot {
     src: SocketAddrV4,
     dst: SocketAddrV4,
     payload: Vec<u8>,
+    /// The payload is an event's text, not a datagram (see [`RecorderHandle::record_event`]).
+    event: bool,
 }
 
 enum Msg {
@@ -171,6 +184,7 @@ struct Shared {
     queued: AtomicU64,
     dropped: AtomicU64,
     written: AtomicU64,
+    events: AtomicU64,
     bytes: AtomicU64,
     failed: AtomicBool,
     files: Mutex<Vec<PathBuf>>,
@@ -182,6 +196,7 @@ impl Shared {
             queued: self.queued.load(Ordering::Relaxed),
             dropped: self.dropped.load(Ordering::Relaxed),
             written: self.written.load(Ordering::Relaxed),
+            events_written: self.events.load(Ordering::Relaxed),
             bytes_written: self.bytes.load(Ordering::Relaxed),
             writer_failed: self.failed.load(Ordering::Relaxed),
         }
@@ -233,6 +248,7 @@ impl RecorderHandle {
             return self.drop_one();
         };
         slot.timestamp_ns = d.timestamp_ns;
+        slot.event = false;
         slot.src = d.src;
         slot.dst = d.dst;
         slot.payload.clear();
@@ -245,6 +261,33 @@ impl RecorderHandle {
             Err(TrySendError::Full(msg) | TrySendError::Disconnected(msg)) => {
                 if let Msg::Datagram(slot) = msg {
                     // Cannot fail: the free channel has room for every slot.
+                    let _ = self.free_tx.try_send(slot);
+                }
+                self.drop_one()
+            }
+        }
+    }
+
+    /// Queues an event (`text`, at most [`MAX_EVENT_TEXT`] bytes) that happened before the
+    /// next datagram recorded: it is written as that datagram's comment (see
+    /// [`crate::PcapngEncoder::encode_datagram_with_event`]), e.g. the stop request that made a
+    /// server ramp out, so that a replay applies it at the same cycle. Never blocks; `false`
+    /// (counted as dropped) when it could not be queued.
+    pub fn record_event(&self, timestamp_ns: u64, text: &str) -> bool {
+        if text.len() > MAX_EVENT_TEXT || self.shared.failed.load(Ordering::Relaxed) {
+            return self.drop_one();
+        }
+        let Ok(mut slot) = self.free_rx.try_recv() else {
+            return self.drop_one();
+        };
+        slot.timestamp_ns = timestamp_ns;
+        slot.event = true;
+        slot.payload.clear();
+        slot.payload.extend_from_slice(text.as_bytes());
+        match self.tx.try_send(Msg::Datagram(slot)) {
+            Ok(()) => true,
+            Err(TrySendError::Full(msg) | TrySendError::Disconnected(msg)) => {
+                if let Msg::Datagram(slot) = msg {
                     let _ = self.free_tx.try_send(slot);
                 }
                 self.drop_one()
@@ -346,6 +389,7 @@ impl Recorder {
                 src: SocketAddrV4::new(Ipv4Addr::UNSPECIFIED, 0),
                 dst: SocketAddrV4::new(Ipv4Addr::UNSPECIFIED, 0),
                 payload: Vec::with_capacity(options.slot_capacity),
+                event: false,
             };
             // Cannot fail: the channel was made with room for every slot.
             let _ = free_tx.try_send(slot);
@@ -428,6 +472,7 @@ impl Recorder {
         let s = self.shared.stats();
         RecordSummary {
             datagrams_written: s.written,
+            events_written: s.events_written,
             bytes_written: s.bytes_written,
             files: self.shared.files(),
             dropped: s.dropped,
@@ -464,6 +509,7 @@ where
     F: FnMut(u32) -> Result<(W, PathBuf), (io::Error, PathBuf)>,
 {
     let mut index = 0u32;
+    let mut pending_event: Option<String> = None;
     loop {
         // Ends on Stop, or when every sender is gone (handle and recorder dropped).
         let slot = match rx.try_recv() {
@@ -474,6 +520,19 @@ where
                 continue;
             }
         };
+        if slot.event {
+            // Written as the comment of the next datagram (the first after the event).
+            let text = String::from_utf8_lossy(&slot.payload);
+            match &mut pending_event {
+                Some(p) => {
+                    p.push_str("; ");
+                    p.push_str(&text);
+                }
+                None => pending_event = Some(text.into_owned()),
+            }
+            let _ = free_tx.try_send(slot);
+            continue;
+        }
         let d = DatagramRef {
             timestamp_ns: slot.timestamp_ns,
             src: slot.src,
@@ -497,7 +556,11 @@ where
                 };
                 path = next;
                 shared.push_file(path.clone());
-                writer = match PcapngWriter::with_encoder(sink, header, encoder) {
+                let mut segment = header.clone();
+                segment
+                    .section_comments
+                    .push(format!("{SEGMENT_COMMENT}{index} of a rotated recording"));
+                writer = match PcapngWriter::with_encoder(sink, &segment, encoder) {
                     Ok(w) => w,
                     Err(source) => return Some(WriterFailure::Write { path, source }),
                 };
@@ -506,10 +569,13 @@ where
                     .fetch_add(writer.bytes_written(), Ordering::Relaxed);
             }
         }
-        match writer.write_datagram(d) {
+        match writer.write_datagram_with_event(d, pending_event.as_deref()) {
             Ok(n) => {
                 shared.bytes.fetch_add(n as u64, Ordering::Relaxed);
                 shared.written.fetch_add(1, Ordering::Relaxed);
+                if pending_event.take().is_some() {
+                    shared.events.fetch_add(1, Ordering::Relaxed);
+                }
             }
             Err(source) => return Some(WriterFailure::Write { path, source }),
         }

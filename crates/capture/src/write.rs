@@ -26,6 +26,11 @@ pub const IPV4_TTL: u8 = 64;
 const SHB_TYPE: u32 = 0x0a0d_0d0a;
 const IDB_TYPE: u32 = 1;
 const EPB_TYPE: u32 = 6;
+/// What a packet comment that carries an event starts with (see
+/// [`PcapngEncoder::encode_datagram_with_event`]).
+pub const EVENT_PREFIX: &str = "fsw-rsi: ";
+/// The longest event text, bytes.
+pub const MAX_EVENT_TEXT: usize = 1024;
 const BOM: u32 = 0x1a2b_3c4d;
 const OPT_COMMENT: u16 = 1;
 const OPT_SHB_USERAPPL: u16 = 4;
@@ -171,6 +176,28 @@ impl PcapngEncoder {
         d: DatagramRef<'_>,
         out: &mut Vec<u8>,
     ) -> Result<usize, WriteError> {
+        self.encode_datagram_with_event(d, None, out)
+    }
+
+    /// As [`encode_datagram`](Self::encode_datagram), with an event that happened just before
+    /// the datagram (e.g. the stop request that started a ramp-out) as the packet's comment
+    /// (`opt_comment`, prefixed [`EVENT_PREFIX`]): Wireshark shows it, editcap keeps it in
+    /// pcapng and drops it in pcap, [`read_capture`](crate::read_capture) returns it in
+    /// [`Capture::events`](crate::Capture::events). At most [`MAX_EVENT_TEXT`] bytes.
+    pub fn encode_datagram_with_event(
+        &mut self,
+        d: DatagramRef<'_>,
+        event: Option<&str>,
+        out: &mut Vec<u8>,
+    ) -> Result<usize, WriteError> {
+        if let Some(text) = event
+            && text.len() > MAX_EVENT_TEXT
+        {
+            return Err(WriteError::PayloadTooLarge {
+                len: text.len(),
+                max: MAX_EVENT_TEXT,
+            });
+        }
         let too_large = || WriteError::PayloadTooLarge {
             len: d.payload.len(),
             max: MAX_UDP_PAYLOAD,
@@ -206,6 +233,13 @@ impl PcapngEncoder {
         out.extend_from_slice(&udp.to_bytes());
         out.extend_from_slice(d.payload);
         out.resize(out.len() + pad4(packet_len) - packet_len, 0);
+        if let Some(text) = event {
+            let mut comment = String::with_capacity(EVENT_PREFIX.len() + text.len());
+            comment.push_str(EVENT_PREFIX);
+            comment.push_str(text);
+            put_str_option(out, OPT_COMMENT, &comment);
+            put_option(out, 0, &[]); // opt_endofopt
+        }
         end_block(out, epb);
         self.ip_identification = self.ip_identification.wrapping_add(1);
         Ok(out.len() - first)
@@ -261,6 +295,21 @@ impl<W: Write> PcapngWriter<W> {
         r?;
         self.bytes_written += n;
         Ok(())
+    }
+
+    /// Writes one datagram with an event as its comment (see
+    /// [`PcapngEncoder::encode_datagram_with_event`]); returns the block's size in bytes.
+    pub fn write_datagram_with_event(
+        &mut self,
+        d: DatagramRef<'_>,
+        event: Option<&str>,
+    ) -> Result<usize, WriteError> {
+        let n = self
+            .encoder
+            .encode_datagram_with_event(d, event, &mut self.buf)?;
+        self.flush_buf()?;
+        self.datagrams_written += 1;
+        Ok(n)
     }
 
     /// Writes one datagram as an Enhanced Packet Block and flushes. Returns the block's size

@@ -17,7 +17,9 @@ pub fn write_atomically<E>(
         path: path.display().to_string(),
         error,
     };
-    let mut tmp = tempfile::NamedTempFile::new_in(dir).map_err(io)?;
+    // Mode 0666 less the umask, as `File::create` gives every other file (a plain temporary
+    // file would be 0600 and stay so after the rename).
+    let mut tmp = temp_builder().tempfile_in(dir).map_err(io)?;
     {
         let mut w = std::io::BufWriter::new(tmp.as_file_mut());
         fill(&mut w).map_err(AtomicWriteError::Fill)?;
@@ -26,6 +28,19 @@ pub fn write_atomically<E>(
     tmp.as_file().sync_all().map_err(io)?;
     tmp.persist(path).map_err(|e| io(e.error))?;
     Ok(())
+}
+
+#[cfg(unix)]
+fn temp_builder() -> tempfile::Builder<'static, 'static> {
+    use std::os::unix::fs::PermissionsExt;
+    let mut b = tempfile::Builder::new();
+    b.permissions(std::fs::Permissions::from_mode(0o666));
+    b
+}
+
+#[cfg(not(unix))]
+fn temp_builder() -> tempfile::Builder<'static, 'static> {
+    tempfile::Builder::new()
 }
 
 /// Why [`write_atomically`] failed.
@@ -54,4 +69,23 @@ pub fn sha256_hex(bytes: &[u8]) -> String {
         s.push(char::from_digit(u32::from(b & 15), 16).unwrap_or('0'));
     }
     s
+}
+
+#[cfg(all(test, unix))]
+mod tests {
+    use super::*;
+    use std::os::unix::fs::PermissionsExt;
+
+    /// Files written through the temporary file get the mode every other file gets (0666 less
+    /// the umask), not the temporary file's 0600 (issue 11, item 12).
+    #[test]
+    fn written_files_honour_the_umask() {
+        let dir = tempfile::tempdir().unwrap();
+        let atomic = dir.path().join("atomic.txt");
+        let plain = dir.path().join("plain.txt");
+        write_atomically(&atomic, |w| w.write_all(b"x")).unwrap();
+        std::fs::write(&plain, b"x").unwrap();
+        let mode = |p: &Path| std::fs::metadata(p).unwrap().permissions().mode() & 0o777;
+        assert_eq!(mode(&atomic), mode(&plain), "same mode as File::create");
+    }
 }

@@ -106,6 +106,12 @@ impl WireRecorder {
         })
     }
 
+    /// Queues an event (e.g. [`crate::replay::STOP_EVENT`]) that happened before the next
+    /// datagram: it is written as that datagram's comment (never blocks; false if dropped).
+    pub fn event(&mut self, t: Instant, text: &str) -> bool {
+        self.handle.record_event(self.at(t), text)
+    }
+
     /// Stops the writer and returns what was written and dropped.
     pub fn finish(self) -> Result<RecordSummary, RecorderError> {
         let mut s = self.recorder.finish()?;

@@ -19,7 +19,13 @@ pub struct Exchange<'a> {
     pub ipoc: Option<u64>,
     /// The recorded `<Sen>` reply with the same IPOC, if any.
     pub reply: Option<&'a Datagram>,
+    /// A stop request (Ctrl-C, SIGTERM) was recorded just before this telegram: the server
+    /// started its ramp-out here.
+    pub stop_requested: bool,
 }
+
+/// The event text the server records when a stop request starts its ramp-out.
+pub const STOP_EVENT: &str = "stop requested";
 
 /// The RSI exchange picked out of a capture (borrowing its datagrams).
 #[derive(Debug, Clone)]
@@ -117,8 +123,20 @@ pub fn extract_session(capture: &Capture, port: Option<u16>) -> Result<Session<'
     let mut steps: std::collections::BTreeMap<u64, u64> = Default::default();
     let mut prev: Option<u64> = None;
     let mut reordered = 0;
+    let stops: Vec<usize> = capture
+        .events
+        .iter()
+        .filter(|e| e.text == STOP_EVENT)
+        .map(|e| e.before)
+        .collect();
+    let mut previous_telegram: Option<usize> = None;
     for &i in &to_server {
         let d = &datagrams[i];
+        // A stop recorded after the previous telegram, up to this one, took effect here.
+        let stop_requested = stops
+            .iter()
+            .any(|&b| b <= i && previous_telegram.is_none_or(|p| b > p));
+        previous_telegram = Some(i);
         let ipoc = find_ipoc(&d.payload);
         if let (Some(p), Some(c)) = (prev, ipoc) {
             if c < p {
@@ -144,6 +162,7 @@ pub fn extract_session(capture: &Capture, port: Option<u16>) -> Result<Session<'
             telegram: d,
             ipoc,
             reply,
+            stop_requested,
         });
     }
     let ipoc_step = steps.iter().max_by_key(|(_, n)| **n).map(|(s, _)| *s);
@@ -248,6 +267,8 @@ pub struct ReplayReport {
     pub truncated: bool,
     /// Where it was cut, as text.
     pub truncation: Option<String>,
+    /// Stop requests recorded (and applied at the same telegram).
+    pub stop_requests: u64,
 }
 
 /// How many mismatches are kept in the report.
@@ -333,9 +354,14 @@ pub fn replay_in_process(
         if let Some(r) = ex.reply {
             turnaround.push(r.timestamp_ns.saturating_sub(ex.telegram.timestamp_ns));
         }
+        let now = Timestamp::from_nanos(ex.telegram.timestamp_ns);
+        if ex.stop_requested {
+            core.request_stop(now);
+            report.stop_requests += 1;
+        }
         let produced = matches!(
             core.handle(
-                Timestamp::from_nanos(ex.telegram.timestamp_ns),
+                now,
                 SocketAddr::V4(ex.telegram.src),
                 &ex.telegram.payload,
                 &mut out
@@ -387,10 +413,11 @@ impl std::fmt::Display for ReplayReport {
         )?;
         write!(
             f,
-            "recording: IPOC step {}, {} missing cycles, {} telegrams out of order",
+            "recording: IPOC step {}, {} missing cycles, {} telegrams out of order, {} stop requests",
             self.ipoc_step.map_or("?".into(), |s| s.to_string()),
             self.gaps,
-            self.reordered
+            self.reordered,
+            self.stop_requests
         )?;
         if let Some(t) = &self.truncation {
             write!(f, "\nwarning: {t}")?;

@@ -460,7 +460,8 @@ impl Server {
             if requests >= 1 && !stopping {
                 stopping = true;
                 self.core.request_stop(stamp(Instant::now()));
-                if self.core.session_active() {
+                if let Some(peer) = self.core.peer() {
+                    on_datagram(Direction::StopRequested, peer, &[], Instant::now());
                     tracing::info!(
                         ramp_out_cycles = self.core.engine().config().ramp_out_cycles,
                         "stop requested: ramping out from {} (a second stop request ends at once)",
@@ -741,13 +742,16 @@ pub fn spawn_plan_watcher(
         })
 }
 
-/// Which way a datagram went (for recording).
+/// Which way a datagram went (for recording), or what happened between two datagrams.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Direction {
     /// Controller to us.
     FromController,
     /// Us to the controller.
     ToController,
+    /// A stop request started the ramp-out of the session with this controller (no bytes):
+    /// recorded so that a replay applies it at the same telegram.
+    StopRequested,
 }
 
 fn log_summary(core: &RsiCore, s: &ServerSummary) {

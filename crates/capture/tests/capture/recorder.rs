@@ -293,7 +293,12 @@ fn rotation_produces_complete_files_that_each_parse() {
         assert_eq!(cap.truncated, None);
         assert!(!cap.datagrams.is_empty());
         assert_eq!(cap.sections.len(), 1);
-        assert_eq!(cap.sections[0].comments, ["rotated"]);
+        let segment = (i > 0).then(|| format!("segment {i} of a rotated recording"));
+        let want: Vec<String> = std::iter::once("rotated".to_string())
+            .chain(segment)
+            .collect();
+        assert_eq!(cap.sections[0].comments, want);
+        assert_eq!(capture::segment_index(&cap), (i > 0).then_some(i as u32));
         assert_eq!(
             cap.sections[0].interfaces[0].description.as_deref(),
             Some("RSI test")
@@ -302,11 +307,49 @@ fn rotation_produces_complete_files_that_each_parse() {
     }
     assert_eq!(all, ds);
     assert_eq!(summary.bytes_written, total);
+    // Read as one series from the first file; a later file alone is refused, naming the first.
+    let (series, files) = capture::read_capture_series(&base).unwrap();
+    assert_eq!(series.datagrams, ds);
+    assert_eq!(files, summary.files);
+    let e = capture::read_capture_series(rotated_path(&base, 2)).unwrap_err();
+    assert!(
+        e.to_string().contains("segment 2") && e.to_string().contains("run.pcapng"),
+        "{e}"
+    );
     assert_eq!(
         dir.path().join("run.1.pcapng"),
         rotated_path(&base, 1),
         "naming scheme"
     );
+}
+
+/// An event recorded between datagrams (a stop request) is written as the comment of the next
+/// datagram and read back with its place and text; it is not a datagram.
+#[test]
+fn events_are_written_between_the_datagrams_they_came_between() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = dir.path().join("events.pcapng");
+    let (handle, recorder) = Recorder::spawn(&base, RecorderOptions::default()).unwrap();
+    let ds: Vec<Datagram> = (0..6).map(|i| datagram(i, 120)).collect();
+    for (i, d) in ds.iter().enumerate() {
+        if i == 4 {
+            assert!(handle.record_event(1_700_000_000_123_456_789, "stop requested"));
+        }
+        assert!(handle.record(d.as_ref()));
+    }
+    let summary = recorder.finish().unwrap();
+    assert_eq!((summary.datagrams_written, summary.events_written), (6, 1));
+    let cap = read_capture_file(&base).unwrap();
+    assert_eq!(cap.datagrams, ds);
+    assert_eq!(
+        cap.events,
+        [capture::CaptureEvent {
+            before: 4,
+            timestamp_ns: ds[4].timestamp_ns,
+            text: "stop requested".into()
+        }]
+    );
+    assert_eq!(cap.stats.other_blocks, 0);
 }
 
 #[test]

@@ -77,8 +77,11 @@ fn write_ours(path: &Path, ds: &[Datagram]) {
         interface_description: "RSI server 192.168.1.2:49152".to_string(),
     };
     let mut w = PcapngWriter::new(std::fs::File::create(path).unwrap(), &header).unwrap();
-    for d in ds {
-        w.write_datagram(d.as_ref()).unwrap();
+    for (i, d) in ds.iter().enumerate() {
+        // An event (a stop request) as the comment of a datagram in the middle: tshark and
+        // editcap take it as a packet comment; the datagrams decode as before.
+        let event = (i == ds.len() / 2).then_some("stop requested");
+        w.write_datagram_with_event(d.as_ref(), event).unwrap();
     }
 }
 
@@ -126,6 +129,27 @@ fn tshark_reads_our_pcapng_as_valid_udp() {
     let out = run("tshark", &args);
     let rows: Vec<Vec<&str>> = out.lines().map(|l| l.split('\t').collect()).collect();
     assert_eq!(rows.len(), ds.len(), "tshark datagram count");
+    // The event is the packet comment of the datagram after it.
+    let commented = run(
+        "tshark",
+        &[
+            "-r",
+            f,
+            "-Y",
+            "frame.comment",
+            "-T",
+            "fields",
+            "-e",
+            "frame.number",
+            "-e",
+            "frame.comment",
+        ],
+    );
+    assert_eq!(
+        commented.trim(),
+        format!("{}\tfsw-rsi: stop requested", ds.len() / 2 + 1),
+        "tshark shows the event as a comment"
+    );
     for (i, (row, d)) in rows.iter().zip(&ds).enumerate() {
         let want = [
             epoch(d.timestamp_ns),

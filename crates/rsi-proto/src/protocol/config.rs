@@ -153,11 +153,18 @@ pub struct EthernetConfig {
     sentype: String,
     only_send: bool,
     extra: Vec<(String, String)>,
+    warnings: Vec<String>,
     send_elements: Vec<ElementDef>,
     receive_elements: Vec<ElementDef>,
     send: Layout,
     receive: Layout,
 }
+
+/// CONFIG children this reader knows: the four it reads, and `PROTOCOL` of KR C2 files (kept
+/// in [`EthernetConfig::extra`]). Any other one is probably a typo (`ONLYSND`) and is warned
+/// about ([`EthernetConfig::warnings`]).
+pub const KNOWN_CONFIG_ELEMENTS: [&str; 5] =
+    ["IP_NUMBER", "PORT", "SENTYPE", "ONLYSEND", "PROTOCOL"];
 
 impl EthernetConfig {
     /// Reads a config from its text. `source_name` (usually the file path) names the source in
@@ -226,6 +233,13 @@ impl EthernetConfig {
     /// CONFIG children other than IP_NUMBER, PORT, SENTYPE and ONLYSEND, as (name, text).
     pub fn extra(&self) -> &[(String, String)] {
         &self.extra
+    }
+
+    /// What the reader accepted but a user should hear about, each naming the file, line and
+    /// column: CONFIG children it does not know (a misspelt `ONLYSND` would otherwise leave
+    /// ONLYSEND at its default silently). The caller logs them.
+    pub fn warnings(&self) -> &[String] {
+        &self.warnings
     }
 
     /// The SEND list as written.
@@ -544,8 +558,16 @@ impl<'t> ConfigReader<'t> {
         let receive_elements = receive.unwrap_or_default();
         let send = Layout::compile_in(&send_elements, Section::Send, self.file)?;
         let receive = Layout::compile_in(&receive_elements, Section::Receive, self.file)?;
-        for (name, _) in &config.extra {
-            tracing::debug!(file = self.file, element = %name, "RSI config: ignoring CONFIG element");
+        let mut warnings = Vec::new();
+        for (name, at) in &config.extra_at {
+            if !KNOWN_CONFIG_ELEMENTS.contains(&name.as_str()) {
+                let (line, column) = line_column(self.full, *at);
+                warnings.push(format!(
+                    "{}:{line}:{column}: unknown element <{name}> in <CONFIG> ignored (known: {}); a misspelling?",
+                    self.file,
+                    KNOWN_CONFIG_ELEMENTS.join(", ")
+                ));
+            }
         }
         Ok(EthernetConfig {
             source_name: self.file.to_owned(),
@@ -554,6 +576,7 @@ impl<'t> ConfigReader<'t> {
             sentype,
             only_send,
             extra: config.extra,
+            warnings,
             send_elements,
             receive_elements,
             send,
@@ -611,6 +634,7 @@ impl<'t> ConfigReader<'t> {
                     if values.extra.iter().any(|(k, _)| *k == name) {
                         return Err(self.error(at, duplicate("CONFIG", &name)));
                     }
+                    values.extra_at.push((name.clone(), at));
                     values.extra.push((name, text.0));
                     continue;
                 }
@@ -898,6 +922,8 @@ struct ConfigValues {
     sentype: Option<(String, usize)>,
     only_send: Option<(String, usize)>,
     extra: Vec<(String, String)>,
+    /// The extra children's names with the offset of their start tag.
+    extra_at: Vec<(String, usize)>,
 }
 
 fn short(s: &str) -> String {

@@ -244,6 +244,7 @@ fn kr_c2_config_keeps_protocol_and_ignores_unit() {
         EthernetConfig::load(Path::new(DATA).join("kuka_experimental/KR_C2/ros_rsi_ethernet.xml"))
             .unwrap();
     assert_eq!(config.protocol(), Some("UDP"));
+    assert!(config.warnings().is_empty(), "{:?}", config.warnings());
     assert_eq!(config.ip_number(), "ip.address.of.rospc");
     assert_eq!(config.ip_addr(), None);
     let ak = config.receive_layout();
@@ -310,6 +311,35 @@ fn default_imfree_is_the_documented_config() {
     // The same text through the public reader.
     let again = EthernetConfig::from_xml(DEFAULT_ETHERNET_CONFIG_XML, "x").unwrap();
     assert_eq!(again.receive_elements(), config.receive_elements());
+}
+
+/// A misspelt CONFIG child is accepted (ONLYSEND keeps its default) but warned about, naming
+/// it, the file, line and column (issue 11, item 14); the public configs give no warning.
+#[test]
+fn an_unknown_config_element_is_warned_about_with_its_position() {
+    let text = "<ROOT>\n<CONFIG>\n  <IP_NUMBER>10.0.0.1</IP_NUMBER>\n  <PORT>49152</PORT>\n  \
+                <SENTYPE>T</SENTYPE>\n  <ONLYSND>TRUE</ONLYSND>\n</CONFIG>\n\
+                <SEND><ELEMENTS></ELEMENTS></SEND>\n<RECEIVE><ELEMENTS></ELEMENTS></RECEIVE>\n</ROOT>";
+    let c = read(text).unwrap();
+    assert!(!c.only_send());
+    assert_eq!(c.warnings().len(), 1, "{:?}", c.warnings());
+    let w = &c.warnings()[0];
+    assert!(
+        w.starts_with("test.xml:6:3: unknown element <ONLYSND>"),
+        "{w}"
+    );
+    let mut files = Vec::new();
+    xml_files(Path::new(DATA), &mut files);
+    for f in files {
+        if let Ok(c) = EthernetConfig::load(&f) {
+            assert!(
+                c.warnings().is_empty(),
+                "{}: {:?}",
+                f.display(),
+                c.warnings()
+            );
+        }
+    }
 }
 
 fn config(send: &str, receive: &str) -> String {
