@@ -134,13 +134,17 @@ fn past_the_timeout_budget_the_controller_breaks_off() {
             .unwrap_or("")
             .contains("Timeout 100")
     );
-    // 200 good cycles, then 101 missing replies in a row.
-    assert_eq!(s.late, 101, "{s:?}");
+    // 200 good cycles, then 101 missing replies in a row (a host stall past the 100 ms wait
+    // may make one of the good ones late too: the break-off counts the consecutive ones).
+    assert!(s.late >= 101, "{s:?}");
     assert_eq!(
         s.cycles,
         200 + 100,
         "the breaking cycle is not executed: {s:?}"
     );
+    let r = sim.records();
+    assert!(r[200..].iter().all(|c| !c.accepted), "the silent cycles");
+    assert!(r[199].accepted, "the last good cycle was answered");
     assert!(!s.completed);
 }
 
