@@ -135,3 +135,109 @@ fn plan_json_round_trips_and_bad_files_are_named() {
         .to_string();
     assert!(e.contains("p.json") && e.contains("line 1"), "{e}");
 }
+
+/// The independent reconstruction of the paper's path and deflection (testdata/README.md):
+/// every one of its 100 poses compared with the planner, joints to 1e-6° and compensation to
+/// 1e-4 mm (1e-4° for the angles), for the paper's wrench and for each unit load alone.
+#[test]
+fn every_pose_matches_the_independent_reference() {
+    let text = include_str!("../../../testdata/paper_path_reference.json");
+    let r: serde_json::Value = serde_json::from_str(text).unwrap();
+    let rows = |v: &serde_json::Value| -> Vec<[f64; 6]> {
+        v.as_array()
+            .unwrap()
+            .iter()
+            .map(|row| {
+                let a: Vec<f64> = row
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|x| x.as_f64().unwrap())
+                    .collect();
+                [a[0], a[1], a[2], a[3], a[4], a[5]]
+            })
+            .collect()
+    };
+    let cad = rows(&r["cad_points"]);
+    let joints = rows(&r["joints_deg"]);
+    let best = rows(&r["dX_best"]);
+    assert_eq!((cad.len(), joints.len(), best.len()), (100, 100, 100));
+
+    // The reference's CAD poses are the embedded path's (both 6 decimals).
+    let path = PosePath::paper();
+    assert_eq!(path.poses.len(), 100);
+    for (i, (p, c)) in path.poses.iter().zip(&cad).enumerate() {
+        let p = p.to_array();
+        for k in 0..6 {
+            assert!((p[k] - c[k]).abs() < 1e-9, "pose {i} column {k}");
+        }
+    }
+
+    let (robot, info) = load_robot(None).unwrap();
+    let out = build_plan(&PlanRequest::paper(&path, &robot, info)).unwrap();
+    let (mut worst_q, mut worst_dx) = (0.0f64, 0.0f64);
+    for i in 0..100 {
+        let a = &out.analyses[i];
+        for k in 0..6 {
+            let dq = (a.joints[k].to_degrees() - joints[i][k]).abs();
+            worst_q = worst_q.max(dq);
+            assert!(
+                dq <= 1e-6,
+                "pose {i} A{}: planner {:.9}°, reference {:.6}°",
+                k + 1,
+                a.joints[k].to_degrees(),
+                joints[i][k]
+            );
+        }
+        let dx = a.compensation.0.to_array();
+        for k in 0..6 {
+            let d = (dx[k] - best[i][k]).abs();
+            worst_dx = worst_dx.max(d);
+            assert!(
+                d <= 1e-4,
+                "pose {i} column {k}: planner {:.7}, reference {:.6}",
+                dx[k],
+                best[i][k]
+            );
+        }
+    }
+    eprintln!("paper wrench: worst joint difference {worst_q:.2e}°, worst compensation difference {worst_dx:.2e} mm/°");
+
+    // Each unit load alone, in the tool frame (the keys name the load: +420 N along tool x,
+    // ...): the model is linear in the wrench, so each is checked on its own.
+    let units = &r["dX_per_unit_load"];
+    let loads: [(&str, [f64; 3], [f64; 3]); 4] = [
+        ("Fz+8000", [0.0, 0.0, 8000.0], [0.0; 3]),
+        ("Fx+420", [420.0, 0.0, 0.0], [0.0; 3]),
+        ("Fy+150", [0.0, 150.0, 0.0], [0.0; 3]),
+        ("Tz+75", [0.0; 3], [0.0, 0.0, 75.0]),
+    ];
+    for (key, f, m) in loads {
+        let want = rows(&units[key]);
+        assert_eq!(want.len(), 100, "{key}");
+        let wrench = deflection::ProcessWrench {
+            wrench: deflection::Wrench::new(f, m),
+            frame: deflection::WrenchFrame::Tool,
+        };
+        let mut worst = 0.0f64;
+        for (i, pose) in path.poses.iter().enumerate() {
+            let got = robot
+                .analyse(pose, &wrench, deflection::Configuration::default())
+                .unwrap()
+                .compensation
+                .0
+                .to_array();
+            for k in 0..6 {
+                let d = (got[k] - want[i][k]).abs();
+                worst = worst.max(d);
+                assert!(
+                    d <= 1e-4,
+                    "{key} pose {i} column {k}: planner {:.7}, reference {:.6}",
+                    got[k],
+                    want[i][k]
+                );
+            }
+        }
+        eprintln!("{key}: worst compensation difference {worst:.2e} mm/°");
+    }
+}
