@@ -8,6 +8,8 @@ use sim_robot::udp::Pace;
 
 fn run(compensated: bool, compliance_error: f64) -> experiment::ClosedLoopRun {
     let mut sim = SimConfig::paper();
+    // Today's linear robot: these figures check the loop, not the method.
+    sim.truth = sim_robot::TruthModel::linear();
     sim.compliance_error = [compliance_error; 6];
     let (c, u) = paper_plans(&sim).unwrap();
     let plan = if compensated { c.plan } else { u.plan };

@@ -69,6 +69,7 @@ fn spawn_server(
 
 fn run(ethernet: EthernetConfig, script: fn(u64) -> Answer, max_cycles: u64) -> Simulation {
     let mut cfg = SimConfig::paper();
+    cfg.truth = sim_robot::TruthModel::linear();
     cfg.ethernet = ethernet.clone();
     let (addr, stop, handle) = spawn_server(ethernet, script);
     let mut sim = Simulation::new(cfg).unwrap();

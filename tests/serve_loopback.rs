@@ -146,6 +146,9 @@ fn sim_command_against_serve_command_reports_the_json_summary() {
             "3000",
             "--reply-timeout-ms",
             "1000",
+            // The linear robot: this checks the commands' wiring, not the method.
+            "--truth",
+            "linear",
             "--json",
         ])
         .output()

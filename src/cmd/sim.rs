@@ -23,6 +23,15 @@ pub enum PaceArg {
 }
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum TruthArg {
+    /// The loaded arm in equilibrium, gravity, taught end points, spindle compliance,
+    /// backlash, force ripple, a varying plate.
+    Full,
+    /// The planner's linear law at the commanded joints, a plate at CAD, constant forces.
+    Linear,
+}
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
 pub enum ModeArg {
     /// Corrections are totals.
     Absolute,
@@ -58,6 +67,16 @@ pub struct CellArgs {
     /// The true robot is this much softer than the planner's model (0.1 = 10 %), every joint.
     #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
     pub stiffness_error: f64,
+    /// The simulated robot and plate (the ground truth).
+    #[arg(long, value_enum, default_value_t = TruthArg::Full)]
+    pub truth: TruthArg,
+    /// Effects of the full truth to switch off, comma-separated: equilibrium, gravity, teach,
+    /// spindle, backlash, ripple, plate.
+    #[arg(long, value_name = "EFFECT,...", value_delimiter = ',')]
+    pub truth_without: Vec<sim_robot::Effect>,
+    /// Effects to switch on (e.g. on top of `--truth linear`), same names.
+    #[arg(long, value_name = "EFFECT,...", value_delimiter = ',')]
+    pub truth_with: Vec<sim_robot::Effect>,
     /// Rejected replies in a row before the controller breaks off (ETHERNET Timeout).
     #[arg(long, default_value_t = 100)]
     pub timeout: u32,
@@ -93,6 +112,7 @@ impl CellArgs {
             self.speed
         );
         cfg.compliance_error = [self.stiffness_error; 6];
+        cfg.truth = self.truth();
         cfg.cycle_s = f64::from(self.cycle_ms) / 1000.0;
         cfg.controller.timeout_budget = self.timeout;
         cfg.controller.ipoc_start = self.ipoc_start;
@@ -100,6 +120,20 @@ impl CellArgs {
         cfg.controller.mode = self.mode();
         cfg.program.speed_mm_per_min = self.speed;
         Ok(cfg)
+    }
+
+    fn truth(&self) -> sim_robot::TruthModel {
+        let mut t = match self.truth {
+            TruthArg::Full => sim_robot::TruthModel::full(),
+            TruthArg::Linear => sim_robot::TruthModel::linear(),
+        };
+        for e in &self.truth_with {
+            t.effects.set(*e, true);
+        }
+        for e in &self.truth_without {
+            t = t.without(*e);
+        }
+        t
     }
 
     fn mode(&self) -> CorrectionMode {
@@ -156,6 +190,7 @@ fn progress_printer(label: &'static str) -> impl FnMut(u64, u64) {
 
 pub fn sim(args: SimArgs) -> anyhow::Result<()> {
     let cfg = args.cell.config()?;
+    let simulation_truth = cfg.truth.label();
     let mut simulation = Simulation::new(cfg)?;
     let stop = Arc::new(AtomicBool::new(false));
     {
@@ -222,6 +257,7 @@ pub fn sim(args: SimArgs) -> anyhow::Result<()> {
     }
     if args.json {
         let mut v = serde_json::to_value(&summary)?;
+        v["truth"] = simulation_truth.into();
         v["stale_replies"] = net.stale_replies.into();
         if let Some(r) = &recorded {
             v["recorded"] =
@@ -241,9 +277,11 @@ pub fn sim(args: SimArgs) -> anyhow::Result<()> {
             summary.break_reason.as_deref().unwrap_or("no")
         );
         println!(
-            "lateral deviation RMS {:.3} mm, max {:.3} mm; axial force mean {:.1} N, RMS error {:.1} N, max error {:.1} N",
+            "truth: {simulation_truth}; lateral deviation RMS {:.3} mm, max {:.3} mm; normal RMS {:.3} mm; along-track lag RMS {:.3} mm; axial force mean {:.1} N, RMS error {:.1} N, max error {:.1} N",
             summary.rms_lateral_mm,
             summary.max_lateral_mm,
+            summary.rms_normal_mm,
+            summary.rms_along_track_mm,
             summary.mean_force_n,
             summary.force_rms_error_n,
             summary.force_max_error_n
@@ -264,6 +302,9 @@ pub struct ExperimentArgs {
     pub out: PathBuf,
     #[command(flatten)]
     pub cell: CellArgs,
+    /// Print the summary as one JSON object (and nothing else on stdout).
+    #[arg(long)]
+    pub json: bool,
 }
 
 pub fn experiment(args: ExperimentArgs) -> anyhow::Result<()> {
@@ -287,10 +328,22 @@ pub fn experiment(args: ExperimentArgs) -> anyhow::Result<()> {
         eprintln!();
     }
     let files = report.write_outputs(&args.out)?;
+    if args.json {
+        let mut v = report.summary_json();
+        v["wall_s"] = t0.elapsed().as_secs_f64().into();
+        v["files"] = files
+            .iter()
+            .map(|f| f.display().to_string())
+            .collect::<Vec<_>>()
+            .into();
+        println!("{v}");
+        return Ok(());
+    }
     println!(
-        "The paper's experiment (KR500-2MT, 8000 N, {} mm/min, {} ms cycle, true robot {:+.0} % compliance), {:.1} s",
+        "The paper's experiment (KR500-2MT, 8000 N, {} mm/min, {} ms cycle, truth: {}, true joints {:+.0} % compliance), {:.1} s",
         args.cell.speed,
         args.cell.cycle_ms,
+        report.truth.label(),
         args.cell.stiffness_error * 100.0,
         t0.elapsed().as_secs_f64()
     );

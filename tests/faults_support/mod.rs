@@ -35,6 +35,7 @@ pub fn uncompensated_plan() -> plan::Plan {
 /// (20 times the paper's speed): about 660 cycles of 12 ms.
 pub fn short_cell() -> SimConfig {
     let mut cfg = SimConfig::paper();
+    cfg.truth = sim_robot::TruthModel::linear();
     cfg.program.plunge = vec![(8000.0, 0.5)];
     cfg.program.speed_mm_per_min = 6000.0;
     cfg

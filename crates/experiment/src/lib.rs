@@ -159,6 +159,23 @@ pub struct ExperimentReport {
     pub compensated: ClosedLoopRun,
     /// The run without compensation.
     pub uncompensated: ClosedLoopRun,
+    /// The ground truth both runs used.
+    pub truth: sim_robot::TruthModel,
+    /// The true robot's compliance relative to the truth's, per joint (0.1: 10 % softer).
+    pub compliance_error: [f64; 6],
+}
+
+/// The paper's figures (section 4.2): RMS lateral deviation with the compensated path and with
+/// the commercial package's, mm.
+pub const PAPER_RMS_LATERAL_MM: (f64, f64) = (0.24, 2.8);
+
+/// How much the compensation reduces a deviation, per cent of the uncompensated one.
+pub fn reduction_percent(compensated: f64, uncompensated: f64) -> f64 {
+    if uncompensated > 0.0 {
+        100.0 * (1.0 - compensated / uncompensated)
+    } else {
+        0.0
+    }
 }
 
 /// Plans the paper's path with the cell's robot model (compensated and not).
@@ -212,6 +229,8 @@ pub fn run_experiment(
         opts.reply_timeout,
         |k, n| progress("compensated", k, n),
     )?;
+    let truth = sim.truth.clone();
+    let compliance_error = sim.compliance_error;
     let uncompensated = run_closed_loop(
         &plan_u.plan,
         engine(&plan_u.plan),
@@ -225,25 +244,44 @@ pub fn run_experiment(
         plan_uncompensated: plan_u,
         compensated,
         uncompensated,
+        truth,
+        compliance_error,
     })
 }
 
 impl ExperimentReport {
+    /// The reduction of the RMS lateral deviation by the compensation, per cent.
+    pub fn reduction_rms_lateral_percent(&self) -> f64 {
+        reduction_percent(
+            self.compensated.summary.rms_lateral_mm,
+            self.uncompensated.summary.rms_lateral_mm,
+        )
+    }
+
     /// The side-by-side table with the paper's figures.
     pub fn table(&self) -> String {
         let (c, u) = (&self.compensated.summary, &self.uncompensated.summary);
+        let (pc, pu) = PAPER_RMS_LATERAL_MM;
         let mut s = String::new();
         s.push_str(
             "                                  compensated (Bézier)   uncompensated (package)\n",
         );
         s.push_str("                                  this run    paper      this run    paper\n");
         s.push_str(&format!(
-            "RMS lateral deviation (mm)        {:>8.3}    0.24       {:>8.3}    2.8\n",
+            "RMS lateral deviation (mm)        {:>8.3}    {pc:<4}       {:>8.3}    {pu}\n",
             c.rms_lateral_mm, u.rms_lateral_mm
         ));
         s.push_str(&format!(
             "max |lateral deviation| (mm)      {:>8.3}    0.42       {:>8.3}    -\n",
             c.max_lateral_mm, u.max_lateral_mm
+        ));
+        s.push_str(&format!(
+            "RMS / max normal deviation (mm)   {:>5.3} / {:<5.3} -        {:>5.3} / {:<5.3} -\n",
+            c.rms_normal_mm, c.max_normal_mm, u.rms_normal_mm, u.max_normal_mm
+        ));
+        s.push_str(&format!(
+            "RMS / max along-track lag (mm)    {:>5.3} / {:<5.3} -        {:>5.3} / {:<5.3} -\n",
+            c.rms_along_track_mm, c.max_along_track_mm, u.rms_along_track_mm, u.max_along_track_mm
         ));
         s.push_str(&format!(
             "mean axial force (N)              {:>8.1}    8000       {:>8.1}    not held at the end\n",
@@ -261,7 +299,39 @@ impl ExperimentReport {
             "weld completed                    {:>8}    yes        {:>8}    yes\n",
             c.completed, u.completed
         ));
+        s.push_str(&format!(
+            "reduction of the RMS lateral deviation: {:.1} % (paper: {:.1} %)\n",
+            self.reduction_rms_lateral_percent(),
+            reduction_percent(pc, pu)
+        ));
         s
+    }
+
+    /// The summary as JSON: the truth, both runs' figures ([`RunSummary`]: `rms_lateral_mm`,
+    /// `max_lateral_mm`, `rms_normal_mm`, `max_normal_mm`, `rms_along_track_mm`,
+    /// `max_along_track_mm`, `force_rms_error_n`, `force_max_error_n`, `cycles`, `rejected`,
+    /// ...), the reduction and the paper's figures.
+    pub fn summary_json(&self) -> serde_json::Value {
+        let (pc, pu) = PAPER_RMS_LATERAL_MM;
+        let run = |r: &ClosedLoopRun| {
+            let mut v = serde_json::to_value(&r.summary).unwrap_or_default();
+            v["server_rejected"] = r.server.rejected.into();
+            v["stale_replies"] = r.net.stale_replies.into();
+            v
+        };
+        serde_json::json!({
+            "truth": self.truth.label(),
+            "effects": self.truth.effects,
+            "compliance_error": self.compliance_error,
+            "compensated": run(&self.compensated),
+            "uncompensated": run(&self.uncompensated),
+            "reduction_rms_lateral_percent": self.reduction_rms_lateral_percent(),
+            "paper": {
+                "compensated_rms_lateral_mm": pc,
+                "uncompensated_rms_lateral_mm": pu,
+                "reduction_rms_lateral_percent": reduction_percent(pc, pu),
+            },
+        })
     }
 
     /// Writes the per-cycle CSVs and the SVG plots into `dir`; returns the files written.

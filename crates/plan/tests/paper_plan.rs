@@ -140,6 +140,7 @@ fn plan_json_round_trips_and_bad_files_are_named() {
 /// every one of its 100 poses compared with the planner, joints to 1e-6° and compensation to
 /// 1e-4 mm (1e-4° for the angles), for the paper's wrench and for each unit load alone.
 #[test]
+#[allow(clippy::needless_range_loop)] // six-column rows compared in parallel
 fn every_pose_matches_the_independent_reference() {
     let text = include_str!("../../../testdata/paper_path_reference.json");
     let r: serde_json::Value = serde_json::from_str(text).unwrap();
@@ -201,7 +202,9 @@ fn every_pose_matches_the_independent_reference() {
             );
         }
     }
-    eprintln!("paper wrench: worst joint difference {worst_q:.2e}°, worst compensation difference {worst_dx:.2e} mm/°");
+    eprintln!(
+        "paper wrench: worst joint difference {worst_q:.2e}°, worst compensation difference {worst_dx:.2e} mm/°"
+    );
 
     // Each unit load alone, in the tool frame (the keys name the load: +420 N along tool x,
     // ...): the model is linear in the wrench, so each is checked on its own.

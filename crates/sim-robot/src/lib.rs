@@ -3,18 +3,24 @@
 //! tool z. Base frame, mm and degrees at the edges, as in the rest of the workspace.
 //!
 //! - [`controller`]: the controller's RSI side (telegrams out, replies judged), sans-IO;
-//! - [`robot`], [`workpiece`], [`force`]: the physics and the program;
+//! - [`robot`], [`workpiece`], [`force`]: the physics and the program; [`truth`]: the ground
+//!   truth's effects and parameters; [`arm`]: the true arm's own kinematics (product of
+//!   exponentials), independent of the planner's;
 //! - [`sim`]: one cycle at a time, sans-IO; [`udp`]: the same over a real socket.
 
 // Six-axis arrays (x, y, z, A, B, C) are indexed in parallel throughout.
 #![allow(clippy::needless_range_loop)]
 
+pub mod arm;
 pub mod controller;
 pub mod force;
 pub mod report;
 pub mod robot;
 pub mod sim;
+pub mod spline;
+pub mod truth;
 pub mod udp;
 pub mod workpiece;
 
 pub use sim::{CycleRecord, RunSummary, SimConfig, SimError, Simulation};
+pub use truth::{Effect, TruthModel};

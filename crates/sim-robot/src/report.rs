@@ -5,7 +5,7 @@ use std::io::Write;
 use crate::sim::CycleRecord;
 
 /// Header of the per-cycle CSV (units in the names).
-pub const RECORDS_CSV_HEADER: &str = "cycle,time_s,phase,ipoc,accepted,x_mm,true_x_mm,true_y_mm,true_z_mm,lateral_mm,force_n,setpoint_n,corr_y_mm,corr_z_mm,corr_b_deg,force_offset_mm";
+pub const RECORDS_CSV_HEADER: &str = "cycle,time_s,phase,ipoc,accepted,x_mm,true_x_mm,true_y_mm,true_z_mm,lateral_mm,normal_mm,along_track_mm,force_n,setpoint_n,corr_y_mm,corr_z_mm,corr_b_deg,force_offset_mm";
 
 /// Writes the records, one row a cycle.
 pub fn write_records_csv(w: &mut dyn Write, records: &[CycleRecord]) -> std::io::Result<()> {
@@ -18,7 +18,7 @@ pub fn write_records_csv(w: &mut dyn Write, records: &[CycleRecord]) -> std::io:
         };
         writeln!(
             w,
-            "{},{:.3},{phase},{},{},{:.4},{:.4},{:.4},{:.4},{:.5},{:.2},{:.1},{:.4},{:.4},{:.5},{:.4}",
+            "{},{:.3},{phase},{},{},{:.4},{:.4},{:.4},{:.4},{:.5},{:.5},{:.5},{:.2},{:.1},{:.4},{:.4},{:.5},{:.4}",
             r.cycle,
             r.time_s,
             r.ipoc,
@@ -28,6 +28,8 @@ pub fn write_records_csv(w: &mut dyn Write, records: &[CycleRecord]) -> std::io:
             r.true_y_mm,
             r.true_z_mm,
             r.lateral_mm,
+            r.normal_mm,
+            r.along_track_mm,
             r.force_n,
             r.setpoint_n,
             r.corr_y_mm,

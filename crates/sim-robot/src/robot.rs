@@ -1,14 +1,27 @@
-//! The true, compliant robot pressing the FSW tool into the plate.
+//! The true robot pressing the FSW tool into the plate: the ground truth of the simulator.
 //!
-//! The joints twist under the process load: q_true = q_cmd - C_true · Jᵀ(q_cmd) · W, with W the
-//! wrench the robot exerts on the workpiece (base frame, at the TCP) and C_true the true joint
-//! compliance, which may differ from the planner's model. The axial force comes from a stiff
-//! spring on the penetration of the true TCP into the plate; the advance and transverse forces
-//! and the torque scale with it (the paper's Table 1 conditions at 8000 N).
+//! Its arm is [`crate::arm::TrueArm`] (own kinematics, not the planner's), loaded by the
+//! process wrench at the TCP, the weight of its links and of the FSW head, with the effects of
+//! [`crate::truth::TruthModel`]. In static equilibrium, joint i satisfies
+//!
+//! k_i · (q_true,i - q_cmd,i - β_i) = τ_i(q_true),  τ = Jᵀ(q_true)·(-W) + G(q_true),
+//!
+//! with W the wrench the robot exerts on the workpiece at the true TCP (given in the tool
+//! frame, so it turns with the deflected tool), G the gravity torques, β the backlash
+//! position; the head deflects by its compliance at the flange under the same loads. The
+//! equilibrium is found by fixed-point iteration from the last cycle's solution (each step
+//! contracts by about C·∂τ/∂q, 1e-3 to 1e-2 here). With the equilibrium switched off the
+//! loads are evaluated once at the commanded joints: the linear law q_true = q_cmd - C·Jᵀ·W.
+//!
+//! The axial force is the contact force of the plate: F = k_c(s) · max(0, penetration)
+//! (times the ripple's modulation), solved for by secant steps on F; the advance and
+//! transverse forces and the torque scale with it (the paper's Table 1 conditions at 8000 N).
 
-use deflection::{Joints, KukaPose, RobotModel, Wrench};
-use nalgebra::{Vector3, Vector6};
+use deflection::{Joints, KukaPose, Wrench};
+use nalgebra::{Isometry3, Matrix6, Point3, Vector3, Vector6};
 
+use crate::arm::{ArmFrames, TrueArm};
+use crate::truth::{BacklashParams, Effects, RippleParams, TruthModel};
 use crate::workpiece::Workpiece;
 
 /// The process forces at the nominal axial force, tool frame (x along travel, z into the
@@ -57,6 +70,32 @@ impl ProcessParams {
     }
 }
 
+/// The process load of one equilibrium.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ProcessLoad {
+    /// Axial force (what the force sensor reads along tool z), N.
+    pub axial_n: f64,
+    /// Spindle angle, rad (sets the phase of the rotating in-plane ripple).
+    pub spindle_rad: f64,
+}
+
+/// A solved static equilibrium.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Equilibrium {
+    /// Joint values of the loaded robot, rad.
+    pub q: Vector6<f64>,
+    /// The head's deflection at the flange, flange frame: [δp (m); δθ (rad)].
+    pub head: Vector6<f64>,
+    /// The joints' backlash positions, rad.
+    pub backlash: Vector6<f64>,
+    /// Joint torques of the loads at the solution, N·m.
+    pub torque: Vector6<f64>,
+    /// The loaded TCP, base frame, m.
+    pub tcp: Isometry3<f64>,
+    /// Fixed-point iterations used.
+    pub iterations: u32,
+}
+
 /// The state of the true robot after a cycle.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrueState {
@@ -70,63 +109,262 @@ pub struct TrueState {
     pub axial_n: f64,
     /// Penetration of the TCP into the plate, mm.
     pub penetration_mm: f64,
+    /// The TCP's foot point on the seam, mm.
+    pub seam_s_mm: f64,
+    /// Fixed-point iterations of the last equilibrium.
+    pub iterations: u32,
 }
 
-/// The compliant robot: the planner's kinematics with its own joint compliance.
+/// Largest number of fixed-point iterations of one equilibrium.
+pub const MAX_ITERATIONS: u32 = 60;
+/// The equilibrium has converged when no joint moves by more than this in one step, rad
+/// (and the head by no more than this, m and rad).
+pub const STEP_TOLERANCE: f64 = 1e-14;
+
+/// The true, compliant robot.
 #[derive(Debug, Clone)]
-pub struct CompliantRobot {
-    model: RobotModel,
-    /// Joint compliance C_true, rad/(N·m).
-    compliance: Vector6<f64>,
+pub struct TrueRobot {
+    arm: TrueArm,
+    effects: Effects,
     process: ProcessParams,
+    ripple: RippleParams,
+    backlash_params: BacklashParams,
+    spindle: Matrix6<f64>,
+    /// Backlash positions after the last committed equilibrium.
+    beta: Vector6<f64>,
+    /// Last solution (q_true - q_cmd, head), the warm start.
+    warm: Option<(Vector6<f64>, Vector6<f64>)>,
+    last_s: f64,
 }
 
-impl CompliantRobot {
-    /// A robot whose compliance is the model's times `(1 + error[i])` per joint (0.1 = 10 %
-    /// softer than the planner believes).
-    pub fn new(model: RobotModel, compliance_error: [f64; 6], process: ProcessParams) -> Self {
-        let k = model.stiffness();
-        let compliance = Vector6::from_fn(|i, _| (1.0 + compliance_error[i]) / k[i]);
+impl TrueRobot {
+    /// A robot of the truth `truth` whose joint compliance is the truth's times
+    /// `(1 + compliance_error[i])` (0.1 = 10 % softer than the paper's identified stiffness).
+    pub fn new(truth: &TruthModel, compliance_error: [f64; 6], process: ProcessParams) -> Self {
         Self {
-            model,
-            compliance,
+            arm: TrueArm::new(truth.arm.clone(), compliance_error),
+            effects: truth.effects,
             process,
+            ripple: truth.ripple,
+            backlash_params: truth.backlash,
+            spindle: truth.spindle.matrix(),
+            beta: Vector6::zeros(),
+            warm: None,
+            last_s: f64::NAN,
         }
     }
 
-    /// The kinematic model.
-    pub fn model(&self) -> &RobotModel {
-        &self.model
+    /// The arm.
+    pub fn arm(&self) -> &TrueArm {
+        &self.arm
     }
 
-    /// The loaded robot for commanded joints `q_cmd` against the plate: the axial force is the
-    /// fixed point F = k_c · max(0, penetration(F)), solved by secant steps.
-    pub fn settle(&self, q_cmd: &Joints, workpiece: &Workpiece, axial_guess: f64) -> TrueState {
-        let jt = self.model.jacobian(q_cmd).transpose();
-        let r = self.model.tool_rotation(q_cmd);
-        let kc = self.process.contact_stiffness_n_per_mm;
-        let pose_at = |axial: f64| {
-            let w = self.process.wrench_tool(axial).rotated(&r);
-            let dq = -(jt * w.to_vector()).component_mul(&self.compliance);
-            let q_true = q_cmd + dq;
-            let tcp = self.model.forward(&q_true);
-            let p = tcp.translation.vector * 1e3;
-            (
-                q_true,
-                tcp,
-                workpiece.penetration(&Vector3::new(p.x, p.y, p.z)),
-            )
+    /// The effects that are on.
+    pub fn effects(&self) -> &Effects {
+        &self.effects
+    }
+
+    /// The backlash positions the joints are at, rad.
+    pub fn backlash(&self) -> &Vector6<f64> {
+        &self.beta
+    }
+
+    /// The spindle angle at time `t_s`, rad (0 without ripple).
+    pub fn spindle_angle(&self, t_s: f64) -> f64 {
+        if self.effects.ripple {
+            std::f64::consts::TAU * self.ripple.spindle_rpm / 60.0 * t_s
+        } else {
+            0.0
+        }
+    }
+
+    /// The process wrench in the tool frame, what the robot exerts on the workpiece:
+    /// (force N, torque N·m).
+    pub fn wrench_tool(&self, load: &ProcessLoad) -> (Vector3<f64>, Vector3<f64>) {
+        let w = self.process.wrench_tool(load.axial_n);
+        let mut f = w.force;
+        if self.effects.ripple {
+            let a = self.ripple.in_plane_n * load.axial_n / self.process.nominal_axial_n;
+            f.x += a * load.spindle_rad.cos();
+            f.y += a * load.spindle_rad.sin();
+        }
+        (f, w.torque)
+    }
+
+    fn head_pose(&self, flange: &Isometry3<f64>, head: &Vector6<f64>) -> Isometry3<f64> {
+        if self.effects.spindle {
+            flange
+                * Isometry3::new(
+                    Vector3::new(head[0], head[1], head[2]),
+                    Vector3::new(head[3], head[4], head[5]),
+                )
+        } else {
+            *flange
+        }
+    }
+
+    /// The joint torques of every load at the configuration (q, head), and the head
+    /// deflection those loads cause.
+    fn loads(
+        &self,
+        frames: &ArmFrames,
+        head: &Vector6<f64>,
+        process: Option<&ProcessLoad>,
+    ) -> (Vector6<f64>, Vector6<f64>) {
+        let head_pose = self.head_pose(&frames.flange, head);
+        let tcp = head_pose * self.arm.tool();
+        let p = tcp.translation.vector;
+        // What the workpiece exerts on the robot: the opposite of W, which turns with the tool.
+        let (f, m) = match process {
+            Some(load) => {
+                let (fw, mw) = self.wrench_tool(load);
+                (-(tcp.rotation * fw), -(tcp.rotation * mw))
+            }
+            None => (Vector3::zeros(), Vector3::zeros()),
         };
-        let residual = |axial: f64| {
-            let (_, _, pen) = pose_at(axial);
-            axial - kc * pen.max(0.0)
+        let mut tau = TrueArm::load_torques(frames, &p, &f, &m);
+        let (com, weight) = if self.effects.gravity {
+            let com = head_pose
+                .transform_point(&Point3::new(0.0, 0.0, self.arm.params().tool_com_z_m))
+                .coords;
+            let weight = self.arm.tool_weight();
+            tau += TrueArm::load_torques(frames, &com, &weight, &Vector3::zeros());
+            tau += self.arm.link_gravity_torques(frames);
+            (com, weight)
+        } else {
+            (frames.flange.translation.vector, Vector3::zeros())
+        };
+        let head_new = if self.effects.spindle {
+            let o = frames.flange.translation.vector;
+            let force = f + weight;
+            let moment = m + (p - o).cross(&f) + (com - o).cross(&weight);
+            let inv = frames.flange.rotation.inverse();
+            let (fl, ml) = (inv * force, inv * moment);
+            self.spindle * Vector6::new(fl.x, fl.y, fl.z, ml.x, ml.y, ml.z)
+        } else {
+            Vector6::zeros()
+        };
+        (tau, head_new)
+    }
+
+    fn play(&self, tau: &Vector6<f64>) -> Vector6<f64> {
+        if self.effects.backlash {
+            Vector6::from_fn(|i, _| self.backlash_params.play(i, self.beta[i], tau[i]))
+        } else {
+            Vector6::zeros()
+        }
+    }
+
+    /// The static equilibrium of the robot commanded to `q_cmd` (rad) under `process` (none:
+    /// only gravity, if on), from the backlash state of the last committed cycle; `warm` is a
+    /// starting deflection (q_true - q_cmd, head). Does not change the robot's state.
+    pub fn equilibrium(
+        &self,
+        q_cmd: &Vector6<f64>,
+        process: Option<&ProcessLoad>,
+        warm: Option<(Vector6<f64>, Vector6<f64>)>,
+    ) -> Equilibrium {
+        self.equilibrium_from(q_cmd, process, warm, None)
+    }
+
+    /// [`TrueRobot::equilibrium`], with the frames at `q_cmd` when the caller has them (the
+    /// linear law evaluates the loads there only).
+    fn equilibrium_from(
+        &self,
+        q_cmd: &Vector6<f64>,
+        process: Option<&ProcessLoad>,
+        warm: Option<(Vector6<f64>, Vector6<f64>)>,
+        frames_at_cmd: Option<&ArmFrames>,
+    ) -> Equilibrium {
+        let iterate = self.effects.equilibrium;
+        let (mut q, mut head) = match warm {
+            Some((dq, h)) if iterate => (q_cmd + dq, h),
+            _ => (*q_cmd, Vector6::zeros()),
+        };
+        let c = self.arm.compliance();
+        let mut iterations = 0;
+        let (mut torque, mut backlash);
+        loop {
+            let frames = match frames_at_cmd {
+                Some(f) if !iterate => *f,
+                _ => self.arm.frames(&q),
+            };
+            let (tau, head_new) = self.loads(&frames, &head, process);
+            let beta = self.play(&tau);
+            let q_new = q_cmd + beta + c.component_mul(&tau);
+            iterations += 1;
+            let step = (q_new - q).amax().max((head_new - head).amax());
+            q = q_new;
+            head = head_new;
+            torque = tau;
+            backlash = beta;
+            if !iterate || step < STEP_TOLERANCE || iterations >= MAX_ITERATIONS {
+                break;
+            }
+        }
+        let frames = self.arm.frames(&q);
+        let tcp = self.head_pose(&frames.flange, &head) * self.arm.tool();
+        Equilibrium {
+            q,
+            head,
+            backlash,
+            torque,
+            tcp,
+            iterations,
+        }
+    }
+
+    /// How far a solution is from equilibrium: per joint, k·(q - q_cmd - β(τ)) - τ(q), N·m,
+    /// with the loads re-evaluated at the solution.
+    pub fn residual_torque(
+        &self,
+        q_cmd: &Vector6<f64>,
+        eq: &Equilibrium,
+        process: Option<&ProcessLoad>,
+    ) -> Vector6<f64> {
+        let (tau, _) = self.loads(&self.arm.frames(&eq.q), &eq.head, process);
+        let beta = self.play(&tau);
+        (eq.q - q_cmd - beta).component_div(self.arm.compliance()) - tau
+    }
+
+    /// The loaded robot for commanded joints `q_cmd` at time `t_s` (s, the spindle's phase)
+    /// against the plate: the axial force is the fixed point F = k_c · max(0,
+    /// penetration(F)), solved by secant steps. Commits the backlash state.
+    pub fn settle(
+        &mut self,
+        q_cmd: &Joints,
+        t_s: f64,
+        workpiece: &Workpiece,
+        axial_guess: f64,
+    ) -> TrueState {
+        let spindle_rad = self.spindle_angle(t_s);
+        let modulation = if self.effects.ripple {
+            1.0 + self.ripple.axial_fraction * spindle_rad.sin()
+        } else {
+            1.0
+        };
+        let kc = self.process.contact_stiffness_n_per_mm;
+        let warm = self.warm;
+        let last_s = self.last_s;
+        let at_cmd = (!self.effects.equilibrium).then(|| self.arm.frames(q_cmd));
+        let solve = |axial: f64| {
+            let load = ProcessLoad {
+                axial_n: axial,
+                spindle_rad,
+            };
+            let eq = self.equilibrium_from(q_cmd, Some(&load), warm, at_cmd.as_ref());
+            let p = eq.tcp.translation.vector * 1e3;
+            let at = workpiece.locate(&p, last_s);
+            let pen = workpiece.penetration(&at);
+            let k = kc * workpiece.stiffness_factor(at.s_mm) * modulation;
+            (eq, at, pen, axial - k * pen.max(0.0))
         };
         let mut f0 = axial_guess.max(0.0);
-        let mut r0 = residual(f0);
-        let mut f1 = f0 + if r0 > 0.0 { -50.0 } else { 50.0 };
-        f1 = f1.max(0.0);
-        let mut r1 = residual(f1);
+        let mut r0 = solve(f0).3;
+        let mut f1 = (f0 + if r0 > 0.0 { -50.0 } else { 50.0 }).max(0.0);
+        let mut last = solve(f1);
         for _ in 0..20 {
+            let r1 = last.3;
             if r1.abs() < 1e-6 || (r1 - r0).abs() < 1e-12 {
                 break;
             }
@@ -134,15 +372,51 @@ impl CompliantRobot {
             f0 = f1;
             r0 = r1;
             f1 = f2;
-            r1 = residual(f1);
+            last = solve(f1);
         }
-        let (q_true, tcp, pen) = pose_at(f1);
+        let (eq, at, pen, _) = last;
+        self.beta = eq.backlash;
+        self.warm = Some((eq.q - q_cmd, eq.head));
+        self.last_s = at.s_mm;
         TrueState {
             q_cmd: *q_cmd,
-            q_true,
-            tcp: KukaPose::from_isometry(&tcp),
+            q_true: eq.q,
+            tcp: KukaPose::from_isometry(&eq.tcp),
             axial_n: f1,
             penetration_mm: pen,
+            seam_s_mm: at.s_mm,
+            iterations: eq.iterations,
         }
+    }
+
+    /// Teaching a point: the operator jogs the robot, spindle off and clear of the plate,
+    /// until its true TCP is at `target` (base frame, m), starting from `q0`; returns the
+    /// joint values the controller then records. The backlash starts centred and ends where
+    /// the jog leaves it (the robot's state afterwards).
+    pub fn teach(&mut self, target: &Isometry3<f64>, q0: &Joints) -> Joints {
+        self.beta = Vector6::zeros();
+        self.warm = None;
+        let mut q = *q0;
+        for _ in 0..50 {
+            let eq = self.equilibrium(&q, None, None);
+            self.beta = eq.backlash;
+            let ep = target.translation.vector - eq.tcp.translation.vector;
+            let er = (target.rotation * eq.tcp.rotation.inverse()).scaled_axis();
+            if ep.amax() < 1e-13 && er.amax() < 1e-13 {
+                break;
+            }
+            let frames = self.arm.frames(&q);
+            let p = (frames.flange * self.arm.tool()).translation.vector;
+            let j = TrueArm::jacobian_at(&frames, &p);
+            let Some(dq) = j
+                .lu()
+                .solve(&Vector6::new(ep.x, ep.y, ep.z, er.x, er.y, er.z))
+            else {
+                break;
+            };
+            q += dq;
+        }
+        self.warm = None;
+        q
     }
 }

@@ -5,6 +5,13 @@
 //! reply (or its absence) sets the RSI correction; the commanded pose is the nominal line plus
 //! that correction plus the force controller's offset along tool z; the true robot settles
 //! against the plate under the process load; the force sensor feeds the force controller.
+//!
+//! The nominal program is the straight line through the seam's two end points (the paper's C1
+//! and C3). With [`crate::truth::Effect::Teach`] (and gravity) those points are taught on the
+//! robot: jogged, unloaded, until the true TCP is at the CAD pose, and recorded as the
+//! controller sees them, so the program holds the gravity sag at its two ends and the
+//! controller's linear interpolation of it in between; what remains is the sag's departure
+//! from that line along the seam, and its change under the process load.
 
 use deflection::{Configuration, KukaPose, RobotModel};
 use nalgebra::Vector3;
@@ -12,7 +19,8 @@ use rsi_proto::protocol::EthernetConfig;
 
 use crate::controller::{ControllerSettings, KukaController, ReportedState, Verdict};
 use crate::force::{ForceControlParams, ForceController, Phase, ProgramParams};
-use crate::robot::{CompliantRobot, ProcessParams, TrueState};
+use crate::robot::{ProcessParams, TrueRobot, TrueState};
+use crate::truth::TruthModel;
 use crate::workpiece::{Workpiece, WorkpieceError};
 
 /// Everything a run needs.
@@ -20,8 +28,11 @@ use crate::workpiece::{Workpiece, WorkpieceError};
 pub struct SimConfig {
     /// The robot's kinematics and the planner's stiffness model.
     pub model: RobotModel,
-    /// The true compliance is the model's times (1 + error) per joint.
+    /// The true joint compliance is the truth's (the paper's identified stiffness) times
+    /// (1 + error) per joint.
     pub compliance_error: [f64; 6],
+    /// The ground truth: the true robot's and plate's effects and parameters.
+    pub truth: TruthModel,
     /// The CAD seam (TCP poses on the plate, base frame); the nominal program is the straight
     /// line from its first to its last pose.
     pub seam: Vec<KukaPose>,
@@ -42,12 +53,14 @@ pub struct SimConfig {
 }
 
 impl SimConfig {
-    /// The paper's experiment on the embedded path: KR500-2MT, perfect model, 12 ms cycle,
-    /// 300 mm/min, 600/2000/8000 N plunge, the embedded default Ethernet config.
+    /// The paper's experiment on the embedded path: KR500-2MT, the full truth
+    /// ([`TruthModel::full`]) with the paper's joint stiffness, 12 ms cycle, 300 mm/min,
+    /// 600/2000/8000 N plunge, the embedded default Ethernet config.
     pub fn paper() -> Self {
         Self {
             model: RobotModel::kr500_2mt(),
             compliance_error: [0.0; 6],
+            truth: TruthModel::full(),
             seam: plan::PosePath::paper().poses,
             ethernet: EthernetConfig::default_imfree(),
             controller: ControllerSettings::default(),
@@ -97,8 +110,15 @@ pub struct CycleRecord {
     pub true_y_mm: f64,
     /// True TCP z, mm.
     pub true_z_mm: f64,
-    /// Lateral deviation of the true TCP from the seam, mm.
+    /// Lateral deviation of the true TCP from the CAD seam: across the seam in the surface,
+    /// mm, positive to the left of the travel seen from above.
     pub lateral_mm: f64,
+    /// Normal deviation: into the CAD surface, mm (the tool's penetration and the plate's
+    /// departure from CAD).
+    pub normal_mm: f64,
+    /// Along-track deviation: how far the true TCP is behind the commanded one along the
+    /// seam, mm (positive = lagging).
+    pub along_track_mm: f64,
     /// Axial force, N.
     pub force_n: f64,
     /// Force set point, N.
@@ -140,6 +160,16 @@ pub struct RunSummary {
     pub rms_lateral_mm: f64,
     /// Largest |lateral deviation| over the weld, mm.
     pub max_lateral_mm: f64,
+    /// RMS normal deviation over the weld, mm.
+    pub rms_normal_mm: f64,
+    /// Largest |normal deviation| over the weld, mm.
+    pub max_normal_mm: f64,
+    /// Mean normal deviation over the weld (mostly the tool's penetration), mm.
+    pub mean_normal_mm: f64,
+    /// RMS along-track deviation over the weld, mm.
+    pub rms_along_track_mm: f64,
+    /// Largest |along-track deviation| over the weld, mm.
+    pub max_along_track_mm: f64,
     /// RMS of (axial force - set point) over the weld, N.
     pub force_rms_error_n: f64,
     /// Largest |axial force - set point| over the weld, N.
@@ -154,7 +184,7 @@ pub struct RunSummary {
 #[derive(Debug)]
 pub struct Simulation {
     config: SimConfig,
-    robot: CompliantRobot,
+    robot: TrueRobot,
     workpiece: Workpiece,
     controller: KukaController,
     force: ForceController,
@@ -174,21 +204,34 @@ pub struct Simulation {
 impl Simulation {
     /// Sets up a run at the seam's start, the tool touching the plate.
     pub fn new(config: SimConfig) -> Result<Self, SimError> {
-        let workpiece = Workpiece::from_seam(&config.seam)?;
-        let robot = CompliantRobot::new(
-            config.model.clone(),
-            config.compliance_error,
-            config.process,
-        );
-        let start = config.seam[0];
-        let end = config.seam[config.seam.len() - 1];
+        let effects = config.truth.effects;
+        let workpiece = Workpiece::from_seam(
+            &config.seam,
+            effects.plate.then(|| config.truth.plate.clone()),
+        )?;
+        let mut robot = TrueRobot::new(&config.truth, config.compliance_error, config.process);
+        let ik = |pose: &KukaPose| {
+            config
+                .model
+                .inverse_pose(pose, config.configuration)
+                .map_err(|error| SimError::Unreachable { cycle: 0, error })
+        };
+        let (cad_start, cad_end) = (config.seam[0], config.seam[config.seam.len() - 1]);
+        let (start, end) = if effects.gravity && effects.teach {
+            // The end first: the robot is left at the start, as taught.
+            let q_end = robot.teach(&cad_end.to_isometry(), &ik(&cad_end)?);
+            let q_start = robot.teach(&cad_start.to_isometry(), &ik(&cad_start)?);
+            (
+                config.model.forward_pose(&q_start),
+                config.model.forward_pose(&q_end),
+            )
+        } else {
+            (cad_start, cad_end)
+        };
         let length_mm =
             ((end.x - start.x).powi(2) + (end.y - start.y).powi(2) + (end.z - start.z).powi(2))
                 .sqrt();
-        let q = config
-            .model
-            .inverse_pose(&start, config.configuration)
-            .map_err(|error| SimError::Unreachable { cycle: 0, error })?;
+        let q = ik(&start)?;
         let reported = ReportedState {
             actual: start,
             setpoint: start,
@@ -218,6 +261,17 @@ impl Simulation {
     /// The plate.
     pub fn workpiece(&self) -> &Workpiece {
         &self.workpiece
+    }
+
+    /// The true robot.
+    pub fn robot(&self) -> &TrueRobot {
+        &self.robot
+    }
+
+    /// The nominal program's end points (base frame, mm, degrees): the CAD poses, or the
+    /// taught ones ([`crate::truth::Effect::Teach`]).
+    pub fn program_line(&self) -> (KukaPose, KukaPose) {
+        (self.start, self.end)
     }
 
     /// The controller.
@@ -296,7 +350,7 @@ impl Simulation {
             }
         };
         let guess = self.last.map_or(0.0, |l| l.axial_n);
-        let state = self.robot.settle(&q_cmd, &self.workpiece, guess);
+        let state = self.robot.settle(&q_cmd, t, &self.workpiece, guess);
         self.force.update(setpoint, state.axial_n);
         if self.force.saturated() {
             self.force_saturated += 1;
@@ -309,6 +363,12 @@ impl Simulation {
             joints_setpoint: q_cmd,
         };
         let p = Vector3::new(state.tcp.x, state.tcp.y, state.tcp.z);
+        let commanded = Vector3::new(
+            self.reported.actual.x,
+            self.reported.actual.y,
+            self.reported.actual.z,
+        );
+        let dev = self.workpiece.deviation(&p, &commanded, state.seam_s_mm);
         self.records.push(CycleRecord {
             cycle: self.cycle,
             time_s: t,
@@ -319,7 +379,9 @@ impl Simulation {
             true_x_mm: p.x,
             true_y_mm: p.y,
             true_z_mm: p.z,
-            lateral_mm: self.workpiece.lateral_deviation(&p),
+            lateral_mm: dev.lateral_mm,
+            normal_mm: dev.normal_mm,
+            along_track_mm: dev.along_track_mm,
             force_n: state.axial_n,
             setpoint_n: setpoint,
             corr_y_mm: corr[1],
@@ -372,6 +434,11 @@ impl Simulation {
             completed: self.completed,
             rms_lateral_mm: rms(&|r| r.lateral_mm),
             max_lateral_mm: max_abs(&|r| r.lateral_mm),
+            rms_normal_mm: rms(&|r| r.normal_mm),
+            max_normal_mm: max_abs(&|r| r.normal_mm),
+            mean_normal_mm: weld.iter().map(|r| r.normal_mm).sum::<f64>() / n,
+            rms_along_track_mm: rms(&|r| r.along_track_mm),
+            max_along_track_mm: max_abs(&|r| r.along_track_mm),
             force_rms_error_n: rms(&|r| r.force_n - r.setpoint_n),
             force_max_error_n: max_abs(&|r| r.force_n - r.setpoint_n),
             mean_force_n: weld.iter().map(|r| r.force_n).sum::<f64>() / n,

@@ -17,6 +17,8 @@ fn plan(compensate: bool) -> plan::Plan {
 fn run(compensate: bool, error: f64) -> sim_robot::RunSummary {
     let plan = plan(compensate);
     let mut cfg = SimConfig::paper();
+    // The linear robot: these figures check the loop, not the method.
+    cfg.truth = sim_robot::TruthModel::linear();
     cfg.compliance_error = [error; 6];
     let mut core = RsiCore::new(
         cfg.ethernet.clone(),
