@@ -111,8 +111,10 @@ pub struct TrueState {
     pub penetration_mm: f64,
     /// The TCP's foot point on the seam, mm.
     pub seam_s_mm: f64,
-    /// Fixed-point iterations of the last equilibrium.
+    /// Fixed-point iterations of the cycle, all equilibria together.
     pub iterations: u32,
+    /// Equilibria solved for the axial force (secant steps).
+    pub evaluations: u32,
 }
 
 /// Largest number of fixed-point iterations of one equilibrium.
@@ -135,6 +137,8 @@ pub struct TrueRobot {
     /// Last solution (q_true - q_cmd, head), the warm start.
     warm: Option<(Vector6<f64>, Vector6<f64>)>,
     last_s: f64,
+    /// d(residual)/dF of the last cycle's secant: the first step's slope.
+    slope: Option<f64>,
 }
 
 impl TrueRobot {
@@ -151,6 +155,7 @@ impl TrueRobot {
             beta: Vector6::zeros(),
             warm: None,
             last_s: f64::NAN,
+            slope: None,
         }
     }
 
@@ -344,10 +349,10 @@ impl TrueRobot {
             1.0
         };
         let kc = self.process.contact_stiffness_n_per_mm;
-        let warm = self.warm;
         let last_s = self.last_s;
         let at_cmd = (!self.effects.equilibrium).then(|| self.arm.frames(q_cmd));
-        let solve = |axial: f64| {
+        type Warm = (Vector6<f64>, Vector6<f64>);
+        let solve = |axial: f64, warm: Option<Warm>| {
             let load = ProcessLoad {
                 axial_n: axial,
                 spindle_rad,
@@ -359,20 +364,88 @@ impl TrueRobot {
             let k = kc * workpiece.stiffness_factor(at.s_mm) * modulation;
             (eq, at, pen, axial - k * pen.max(0.0))
         };
+        // Each trial starts from the deflection predicted for its force: the last cycle's,
+        // then linear in the force through the last two trials (the deflection is nearly
+        // linear in the load), which saves fixed-point iterations.
+        let deflection = |eq: &Equilibrium| (eq.q - q_cmd, eq.head);
+        let predict = |f: f64, a: (f64, Warm), b: (f64, Warm)| -> Warm {
+            if a.0 == b.0 {
+                return b.1;
+            }
+            let w = (f - a.0) / (b.0 - a.0);
+            (a.1.0 + (b.1.0 - a.1.0) * w, a.1.1 + (b.1.1 - a.1.1) * w)
+        };
+        // r(F) = F - k_c·max(0, pen(F)) increases with F (slope 1 out of contact, about 1 +
+        // k_c·the robot's compliance along the tool in contact) and r(0) <= 0: the root is
+        // bracketed in [0, ∞). Secant steps, kept inside the bracket (else bisection).
+        const TOLERANCE_N: f64 = 1e-6;
+        let (mut lo, mut hi) = (0.0f64, f64::INFINITY);
         let mut f0 = axial_guess.max(0.0);
-        let mut r0 = solve(f0).3;
-        let mut f1 = (f0 + if r0 > 0.0 { -50.0 } else { 50.0 }).max(0.0);
-        let mut last = solve(f1);
-        for _ in 0..20 {
+        let first = solve(f0, self.warm);
+        let mut evaluations = 1;
+        let mut iterations = first.0.iterations;
+        let mut r0 = first.3;
+        let mut w0 = deflection(&first.0);
+        if r0 > 0.0 {
+            hi = f0;
+        } else {
+            lo = f0;
+        }
+        let (mut f1, mut last) = if r0.abs() < TOLERANCE_N {
+            (f0, first)
+        } else {
+            // The first step with the last cycle's slope, else a 50 N probe.
+            let step = match self.slope {
+                Some(k) if k.is_finite() && k > 0.0 => -r0 / k,
+                _ => {
+                    if r0 > 0.0 {
+                        -50.0
+                    } else {
+                        50.0
+                    }
+                }
+            };
+            let f1 = (f0 + step).clamp(lo, hi);
+            evaluations += 1;
+            let next = solve(f1, Some(w0));
+            iterations += next.0.iterations;
+            (f1, next)
+        };
+        let mut slope = None;
+        for _ in 0..60 {
             let r1 = last.3;
-            if r1.abs() < 1e-6 || (r1 - r0).abs() < 1e-12 {
+            if r1 > 0.0 {
+                hi = hi.min(f1);
+            } else {
+                lo = lo.max(f1);
+            }
+            if r1.abs() < TOLERANCE_N || hi - lo < 1e-9 {
                 break;
             }
-            let f2 = (f1 - r1 * (f1 - f0) / (r1 - r0)).max(0.0);
+            let k = (r1 - r0) / (f1 - f0);
+            let mut f2 = f1 - r1 / k;
+            if k.is_finite() && k > 0.0 {
+                slope = Some(k);
+            }
+            if !(f2 > lo && f2 < hi) {
+                f2 = if hi.is_finite() {
+                    0.5 * (lo + hi)
+                } else {
+                    lo + (2.0 * (f1 - f0).abs()).max(50.0)
+                };
+            }
+            let w1 = deflection(&last.0);
+            let warm = predict(f2, (f0, w0), (f1, w1));
             f0 = f1;
             r0 = r1;
+            w0 = w1;
             f1 = f2;
-            last = solve(f1);
+            last = solve(f1, Some(warm));
+            evaluations += 1;
+            iterations += last.0.iterations;
+        }
+        if slope.is_some() {
+            self.slope = slope;
         }
         let (eq, at, pen, _) = last;
         self.beta = eq.backlash;
@@ -385,7 +458,8 @@ impl TrueRobot {
             axial_n: f1,
             penetration_mm: pen,
             seam_s_mm: at.s_mm,
-            iterations: eq.iterations,
+            iterations,
+            evaluations,
         }
     }
 

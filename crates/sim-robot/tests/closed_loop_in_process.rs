@@ -57,3 +57,68 @@ fn paper_experiment_in_process() {
     assert!(err.rms_lateral_mm < 0.35, "{}", err.rms_lateral_mm);
     assert!(comp.force_max_error_n < 160.0, "{}", comp.force_max_error_n);
 }
+
+/// The full truth in the loop, on a short weld (6000 mm/min after one 8000 N plunge step as
+/// long as the server's ramp-in): the
+/// compensation still removes most of the deviation, the force loop holds, every cycle's
+/// equilibrium converged; and the truth is not the planner's model (the residual is real).
+#[test]
+fn full_truth_in_process() {
+    let run = |compensate: bool| {
+        let plan = plan(compensate);
+        let mut cfg = SimConfig::paper();
+        assert_eq!(cfg.truth, sim_robot::TruthModel::full());
+        cfg.program.plunge = vec![(8000.0, 3.5)];
+        cfg.program.speed_mm_per_min = 6000.0;
+        let mut core = RsiCore::new(
+            cfg.ethernet.clone(),
+            plan::PlanEvaluator::new(&plan),
+            EngineConfig::from_plan(&plan),
+            CoreConfig::default(),
+        )
+        .unwrap();
+        let mut sim = Simulation::new(cfg).unwrap();
+        let (mut tx, mut rx) = (Vec::new(), Vec::new());
+        while sim.next_telegram(&mut tx).is_some() {
+            let reply = match core.handle(&tx, &mut rx) {
+                Handled::Reply { .. } => Some(rx.as_slice()),
+                _ => None,
+            };
+            sim.apply_reply(reply).unwrap();
+        }
+        let weld: Vec<_> = sim
+            .records()
+            .iter()
+            .filter(|r| r.phase == sim_robot::force::Phase::Weld)
+            .copied()
+            .collect();
+        (sim.summary(), weld)
+    };
+    let (comp, weld) = run(true);
+    let (uncomp, _) = run(false);
+    eprintln!("full truth: compensated {comp:?}\nuncompensated {uncomp:?}");
+    assert!(comp.completed && uncomp.completed);
+    assert_eq!(comp.rejected, 0);
+    assert!(
+        comp.rms_lateral_mm < uncomp.rms_lateral_mm / 3.0,
+        "{} vs {}",
+        comp.rms_lateral_mm,
+        uncomp.rms_lateral_mm
+    );
+    assert!(comp.rms_lateral_mm > 0.02, "{}", comp.rms_lateral_mm);
+    // The force ripple is in the measured force; the loop holds the mean (within 2 % at 20
+    // times the paper's speed).
+    assert!(
+        (comp.mean_force_n - 8000.0).abs() < 160.0,
+        "{}",
+        comp.mean_force_n
+    );
+    assert!(weld.iter().all(|r| (r.force_n - 8000.0).abs() < 800.0));
+    // Deviations in 3-D are recorded: the tool is in the plate, and it lags (x is not
+    // compensated by the paper's plan).
+    assert!(
+        comp.mean_normal_mm > 0.05 && comp.mean_normal_mm < 0.3,
+        "{comp:?}"
+    );
+    assert!(comp.rms_along_track_mm > 1.0, "{comp:?}");
+}
