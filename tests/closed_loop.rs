@@ -91,3 +91,54 @@ fn compensated_with_a_ten_percent_stiffness_error() {
     );
     check_force_after_plunge(&r);
 }
+
+/// `fsw-rsi experiment --json`: the summary as one JSON object on stdout, nothing else there
+/// (a short weld in the full truth: one 8000 N plunge step, 20 times the paper's speed).
+#[test]
+fn experiment_command_prints_the_summary_as_json() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("exp");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_fsw-rsi"))
+        .args(["experiment", "--json", "--speed", "6000", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout)
+        .unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&o.stdout)));
+    assert_eq!(v["truth"], "full", "{v}");
+    for run in ["compensated", "uncompensated"] {
+        for key in [
+            "rms_lateral_mm",
+            "max_lateral_mm",
+            "rms_normal_mm",
+            "max_normal_mm",
+            "rms_along_track_mm",
+            "max_along_track_mm",
+            "force_rms_error_n",
+            "force_max_error_n",
+            "cycles",
+            "rejected",
+        ] {
+            assert!(v[run][key].is_number(), "{run}.{key} missing in {v}");
+        }
+        assert_eq!(v[run]["rejected"], 0, "{v}");
+    }
+    let (c, u) = (
+        v["compensated"]["rms_lateral_mm"].as_f64().unwrap(),
+        v["uncompensated"]["rms_lateral_mm"].as_f64().unwrap(),
+    );
+    let reduction = v["reduction_rms_lateral_percent"].as_f64().unwrap();
+    assert!((reduction - 100.0 * (1.0 - c / u)).abs() < 1e-9, "{v}");
+    assert_eq!(v["paper"]["compensated_rms_lateral_mm"], 0.24);
+    assert!(out.join("run-compensated.csv").is_file());
+    let csv = std::fs::read_to_string(out.join("run-compensated.csv")).unwrap();
+    assert!(
+        csv.lines()
+            .next()
+            .unwrap()
+            .contains("lateral_mm,normal_mm,along_track_mm"),
+        "{}",
+        &csv[..200]
+    );
+}

@@ -1,6 +1,11 @@
 //! SVG plots of the experiment (plotters' SVG backend; text is written as SVG `<text>`, so no
 //! font files are needed).
+//!
+//! A figure is one or more [`Panel`]s stacked (or in a grid); a panel may carry a second
+//! y axis on the right for a series whose scale is far smaller than the others', and an arrow
+//! marking the direction of travel along x.
 
+use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use sim_robot::force::Phase;
@@ -8,170 +13,487 @@ use sim_robot::force::Phase;
 use crate::ExperimentReport;
 
 /// How a series is drawn.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Style {
-    /// A line.
+    /// A line, 2 px.
     Line,
-    /// Small circles.
+    /// A thin, light line (a raw signal under its mean).
+    Thin,
+    /// A dashed line (set points, zero lines).
+    Dashed,
+    /// Small hollow circles (drawn above the lines).
     Points,
+    /// Small filled circles.
+    Dots,
 }
 
-/// One series: a legend name, its points (x, y) and its style.
+/// One series: a legend name, its points (x, y), its style and colour.
 pub struct Series<'a> {
-    /// Legend.
+    /// Legend (empty: none).
     pub name: &'a str,
     /// Points.
     pub points: Vec<(f64, f64)>,
     /// Style.
     pub style: Style,
+    /// Colour.
+    pub color: RGBColor,
 }
 
-fn bounds(series: &[Series<'_>]) -> ((f64, f64), (f64, f64)) {
-    let mut x = (f64::INFINITY, f64::NEG_INFINITY);
-    let mut y = (f64::INFINITY, f64::NEG_INFINITY);
+impl<'a> Series<'a> {
+    /// A series.
+    pub fn new(name: &'a str, points: Vec<(f64, f64)>, style: Style, color: RGBColor) -> Self {
+        Self {
+            name,
+            points,
+            style,
+            color,
+        }
+    }
+}
+
+/// Colours of the figures.
+pub mod colors {
+    use plotters::style::RGBColor;
+    /// Compensated runs, fits.
+    pub const BLUE: RGBColor = RGBColor(31, 90, 180);
+    /// Uncompensated runs.
+    pub const RED: RGBColor = RGBColor(200, 45, 40);
+    /// CAD.
+    pub const GREEN: RGBColor = RGBColor(30, 140, 60);
+    /// Set points, zero lines.
+    pub const GREY: RGBColor = RGBColor(110, 110, 110);
+    /// Secondary quantities.
+    pub const PURPLE: RGBColor = RGBColor(130, 60, 160);
+}
+
+/// A series on a second y axis at the right.
+pub struct Secondary<'a> {
+    /// The axis' label.
+    pub y_label: &'a str,
+    /// Its series.
+    pub series: Vec<Series<'a>>,
+    /// Its range (None: from the data).
+    pub y_range: Option<(f64, f64)>,
+}
+
+/// One chart.
+pub struct Panel<'a> {
+    /// Caption.
+    pub title: String,
+    /// x axis label.
+    pub x_label: &'a str,
+    /// Left y axis label.
+    pub y_label: &'a str,
+    /// Series on the left axis.
+    pub series: Vec<Series<'a>>,
+    /// Series on a right axis, if any.
+    pub secondary: Option<Secondary<'a>>,
+    /// x range (None: from the data).
+    pub x_range: Option<(f64, f64)>,
+    /// Left y range (None: from the data).
+    pub y_range: Option<(f64, f64)>,
+    /// The direction of travel along x (-1: towards smaller x), marked by an arrow in a band
+    /// of head room at the top.
+    pub travel: Option<f64>,
+    /// Where the legend goes.
+    pub legend: SeriesLabelPosition,
+}
+
+impl<'a> Panel<'a> {
+    /// A panel with series on the left axis only.
+    pub fn new(title: impl Into<String>, x_label: &'a str, y_label: &'a str) -> Self {
+        Self {
+            title: title.into(),
+            x_label,
+            y_label,
+            series: Vec::new(),
+            secondary: None,
+            x_range: None,
+            y_range: None,
+            travel: None,
+            legend: SeriesLabelPosition::LowerRight,
+        }
+    }
+
+    /// The same with the legend elsewhere.
+    pub fn legend_at(mut self, at: SeriesLabelPosition) -> Self {
+        self.legend = at;
+        self
+    }
+
+    /// Adds a series on the left axis.
+    pub fn with(mut self, s: Series<'a>) -> Self {
+        self.series.push(s);
+        self
+    }
+}
+
+fn data_range(series: &[Series<'_>], x_range: Option<(f64, f64)>, pick_y: bool) -> (f64, f64) {
+    let mut r = (f64::INFINITY, f64::NEG_INFINITY);
     for s in series {
         for &(a, b) in &s.points {
-            if a.is_finite() && b.is_finite() {
-                x = (x.0.min(a), x.1.max(a));
-                y = (y.0.min(b), y.1.max(b));
+            if let Some((x0, x1)) = x_range
+                && !(a >= x0 && a <= x1)
+            {
+                continue;
+            }
+            let v = if pick_y { b } else { a };
+            if v.is_finite() {
+                r = (r.0.min(v), r.1.max(v));
             }
         }
     }
-    if !x.0.is_finite() {
-        x = (0.0, 1.0);
-        y = (0.0, 1.0);
+    if !r.0.is_finite() {
+        return (0.0, 1.0);
     }
-    let pad = |r: (f64, f64)| {
-        let d = (r.1 - r.0).abs().max(1e-9) * 0.05;
-        (r.0 - d, r.1 + d)
-    };
-    (pad(x), pad(y))
+    r
 }
 
-/// A line chart as an SVG document.
-pub fn line_chart(title: &str, x_label: &str, y_label: &str, series: &[Series<'_>]) -> String {
-    let mut svg = String::new();
-    let ((x0, x1), (y0, y1)) = bounds(series);
-    let colors = [BLUE, RED, GREEN, MAGENTA, BLACK];
-    // Drawing into a String cannot fail for I/O reasons; a failure leaves a partial SVG that
-    // the caller still writes whole.
-    let _ = (|| -> Result<(), Box<dyn std::error::Error + '_>> {
-        let root = SVGBackend::with_string(&mut svg, (900, 500)).into_drawing_area();
-        root.fill(&WHITE)?;
-        let mut chart = ChartBuilder::on(&root)
-            .caption(title, ("sans-serif", 20))
-            .margin(15)
-            .x_label_area_size(45)
-            .y_label_area_size(70)
-            .build_cartesian_2d(x0..x1, y0..y1)?;
-        chart
-            .configure_mesh()
-            .x_desc(x_label)
-            .y_desc(y_label)
-            .draw()?;
-        for (i, s) in series.iter().enumerate() {
-            let color = colors[i % colors.len()];
-            match s.style {
-                Style::Line => {
-                    chart
-                        .draw_series(LineSeries::new(
-                            s.points.iter().copied(),
-                            color.stroke_width(2),
-                        ))?
-                        .label(s.name)
-                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
-                }
-                Style::Points => {
-                    chart
-                        .draw_series(s.points.iter().map(|&p| Circle::new(p, 2, color.filled())))?
-                        .label(s.name)
-                        .legend(move |(x, y)| Circle::new((x + 10, y), 3, color.filled()));
-                }
+fn pad((a, b): (f64, f64)) -> (f64, f64) {
+    let d = (b - a).abs().max(1e-9) * 0.06;
+    (a - d, b + d)
+}
+
+type Area<'b> = DrawingArea<SVGBackend<'b>, Shift>;
+
+/// An axis label: as many decimals as the value needs (up to 4), never "-0".
+fn tick(v: &f64) -> String {
+    let mut t = format!("{:.4}", v + 0.0);
+    if t.contains('.') {
+        t = t.trim_end_matches('0').trim_end_matches('.').to_string();
+    }
+    if t == "-0" { "0".into() } else { t }
+}
+type PlotResult = Result<(), Box<dyn std::error::Error>>;
+
+fn draw_series<DB: DrawingBackend, CT: CoordTranslate<From = (f64, f64)>>(
+    chart: &mut ChartContext<'_, DB, CT>,
+    s: &Series<'_>,
+    suffix: &str,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    let c = s.color;
+    let anno = match s.style {
+        Style::Line => {
+            chart.draw_series(LineSeries::new(s.points.iter().copied(), c.stroke_width(2)))?
+        }
+        Style::Thin => chart.draw_series(LineSeries::new(
+            s.points.iter().copied(),
+            c.mix(0.35).stroke_width(1),
+        ))?,
+        Style::Dashed => chart.draw_series(DashedLineSeries::new(
+            s.points.iter().copied(),
+            6,
+            4,
+            c.stroke_width(1),
+        ))?,
+        Style::Points => chart.draw_series(
+            s.points
+                .iter()
+                .map(|&p| Circle::new(p, 3, c.stroke_width(1))),
+        )?,
+        Style::Dots => {
+            chart.draw_series(s.points.iter().map(|&p| Circle::new(p, 2, c.filled())))?
+        }
+    };
+    if !s.name.is_empty() {
+        let label = format!("{}{suffix}", s.name);
+        match s.style {
+            Style::Points | Style::Dots => {
+                anno.label(label)
+                    .legend(move |(x, y)| Circle::new((x + 10, y), 3, c.filled()));
+            }
+            Style::Thin => {
+                anno.label(label)
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.mix(0.35)));
+            }
+            _ => {
+                anno.label(label).legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
+                });
             }
         }
+    }
+    Ok(())
+}
+
+fn draw_panel(area: &Area<'_>, p: &Panel<'_>) -> PlotResult {
+    let (x0, x1) = p
+        .x_range
+        .unwrap_or_else(|| pad(data_range(&p.series, None, false)));
+    let (y0, mut y1) = p
+        .y_range
+        .unwrap_or_else(|| pad(data_range(&p.series, Some((x0, x1)), true)));
+    if p.travel.is_some() && p.y_range.is_none() {
+        // Head room for the arrow.
+        y1 += 0.15 * (y1 - y0);
+    }
+    let (s0, s1) = match &p.secondary {
+        Some(sec) => sec
+            .y_range
+            .unwrap_or_else(|| pad(data_range(&sec.series, Some((x0, x1)), true))),
+        None => (y0, y1),
+    };
+    let mut builder = ChartBuilder::on(area);
+    builder
+        .caption(&p.title, ("sans-serif", 17))
+        .margin(10)
+        .x_label_area_size(40)
+        .y_label_area_size(75);
+    if p.secondary.is_some() {
+        builder.right_y_label_area_size(75);
+    }
+    let mut chart = builder
+        .build_cartesian_2d(x0..x1, y0..y1)?
+        .set_secondary_coord(x0..x1, s0..s1);
+    chart
+        .configure_mesh()
+        .x_desc(p.x_label)
+        .y_desc(p.y_label)
+        .light_line_style(WHITE.mix(0.0))
+        .bold_line_style(BLACK.mix(0.08))
+        .y_label_formatter(&tick)
+        .x_label_formatter(&tick)
+        .draw()?;
+    let on_two_axes = p.secondary.is_some();
+    for s in &p.series {
+        draw_series(
+            &mut *chart,
+            s,
+            if on_two_axes { " (left axis)" } else { "" },
+        )?;
+    }
+    if let Some(sec) = &p.secondary {
+        chart
+            .configure_secondary_axes()
+            .y_desc(sec.y_label)
+            .y_label_formatter(&tick)
+            .draw()?;
+        for s in &sec.series {
+            let c = s.color;
+            let anno = match s.style {
+                Style::Thin => chart.draw_secondary_series(LineSeries::new(
+                    s.points.iter().copied(),
+                    c.mix(0.35).stroke_width(1),
+                ))?,
+                Style::Points | Style::Dots => chart.draw_secondary_series(
+                    s.points.iter().map(|&q| Circle::new(q, 2, c.filled())),
+                )?,
+                _ => chart.draw_secondary_series(LineSeries::new(
+                    s.points.iter().copied(),
+                    c.stroke_width(2),
+                ))?,
+            };
+            if !s.name.is_empty() {
+                let thin = s.style == Style::Thin;
+                anno.label(format!("{} (right axis)", s.name))
+                    .legend(move |(x, y)| {
+                        PathElement::new(
+                            vec![(x, y), (x + 20, y)],
+                            if thin {
+                                c.mix(0.35).stroke_width(1)
+                            } else {
+                                c.stroke_width(2)
+                            },
+                        )
+                    });
+            }
+        }
+    }
+    if let Some(dir) = p.travel {
+        // An arrow near the top: from 30 % to 10 % of the span from the side travel starts.
+        let span = x1 - x0;
+        let y = y1 - 0.07 * (y1 - y0);
+        let (a, b) = if dir < 0.0 {
+            (x1 - 0.08 * span, x1 - 0.28 * span)
+        } else {
+            (x0 + 0.08 * span, x0 + 0.28 * span)
+        };
+        let head = 0.025 * span * dir.signum();
+        let h = 0.025 * (y1 - y0);
+        chart.draw_series(std::iter::once(PathElement::new(
+            vec![(a, y), (b, y)],
+            BLACK.stroke_width(2),
+        )))?;
+        chart.draw_series(std::iter::once(Polygon::new(
+            vec![
+                (b + head, y),
+                (b - head * 0.0, y + h),
+                (b - head * 0.0, y - h),
+            ],
+            BLACK.filled(),
+        )))?;
+        chart.draw_series(std::iter::once(Text::new(
+            "travel",
+            (a.min(b) + 0.3 * (a - b).abs(), y - 1.5 * h),
+            ("sans-serif", 13),
+        )))?;
+    }
+    if p.series.iter().any(|s| !s.name.is_empty())
+        || p.secondary
+            .as_ref()
+            .is_some_and(|s| s.series.iter().any(|s| !s.name.is_empty()))
+    {
         chart
             .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
+            .position(p.legend.clone())
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK.mix(0.5))
+            .label_font(("sans-serif", 13))
             .draw()?;
+    }
+    Ok(())
+}
+
+/// A figure of panels as an SVG document: `rows` × `cols` panels (row-major), the rows'
+/// relative heights in `row_weights` (empty: equal), a title above all.
+pub fn figure(
+    title: &str,
+    panels: &[Panel<'_>],
+    cols: usize,
+    row_weights: &[u32],
+    size: (u32, u32),
+) -> String {
+    let mut svg = String::new();
+    // Drawing into a String cannot fail for I/O reasons; a failure leaves a partial SVG that
+    // the caller still writes whole.
+    let _ = (|| -> PlotResult {
+        let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
+        root.fill(&WHITE)?;
+        let body = root.titled(title, ("sans-serif", 20))?;
+        let cols = cols.max(1);
+        let rows = panels.len().div_ceil(cols);
+        let (w, h) = body.dim_in_pixel();
+        let weights: Vec<u32> = if row_weights.len() == rows {
+            row_weights.to_vec()
+        } else {
+            vec![1; rows]
+        };
+        let total: u32 = weights.iter().sum::<u32>().max(1);
+        let mut ys = Vec::new();
+        let mut acc = 0;
+        for wgt in &weights[..rows.saturating_sub(1)] {
+            acc += wgt;
+            ys.push((h * acc / total) as i32);
+        }
+        let xs: Vec<i32> = (1..cols).map(|c| (w as usize * c / cols) as i32).collect();
+        let areas = body.split_by_breakpoints(xs, ys);
+        for (area, panel) in areas.iter().zip(panels) {
+            draw_panel(area, panel)?;
+        }
         root.present()?;
         Ok(())
     })();
     svg
 }
 
+/// A single-panel line chart as an SVG document.
+pub fn line_chart(title: &str, x_label: &str, y_label: &str, series: Vec<Series<'_>>) -> String {
+    let mut p = Panel::new("", x_label, y_label);
+    p.series = series;
+    figure(title, &[p], 1, &[], (900, 520))
+}
+
+/// The mean of `v` over a centred window of `n` samples (n <= 1: `v` itself).
+fn running_mean(v: &[(f64, f64)], n: usize) -> Vec<(f64, f64)> {
+    if n <= 1 {
+        return v.to_vec();
+    }
+    let half = n / 2;
+    (0..v.len())
+        .map(|i| {
+            let (a, b) = (i.saturating_sub(half), (i + n - half).min(v.len()));
+            let m = v[a..b].iter().map(|p| p.1).sum::<f64>() / (b - a) as f64;
+            (v[i].0, m)
+        })
+        .collect()
+}
+
+fn symmetric(points: &[(f64, f64)]) -> (f64, f64) {
+    let m = points
+        .iter()
+        .map(|p| p.1.abs())
+        .filter(|v| v.is_finite())
+        .fold(0.0, f64::max)
+        .max(1e-6)
+        * 1.12;
+    (-m, m)
+}
+
 /// Every experiment plot as (file name, SVG).
 pub fn experiment_plots(r: &ExperimentReport) -> Vec<(&'static str, String)> {
+    use colors::*;
     let mut out = Vec::new();
     let pc = &r.plan_compensated;
     let xs = &pc.cad[&plan::Axis::X];
+    // The poses run in the order of travel: the sign of the last minus the first x.
+    let travel = (xs[xs.len() - 1] - xs[0]).signum();
     let comp = |i: usize| -> Vec<(f64, f64)> {
         xs.iter()
             .zip(&pc.analyses)
             .map(|(x, a)| (*x, a.compensation.0.to_array()[i]))
             .collect()
     };
-    out.push((
-        "fig05-compensation-mm.svg",
-        line_chart(
+    for (name, title, unit, (a, b), (na, nb)) in [
+        (
+            "fig05-compensation-mm.svg",
             "Compensation along the path (paper Fig. 5)",
-            "x (mm)",
             "compensation (mm)",
-            &[
-                Series {
-                    name: "dY",
-                    points: comp(1),
-                    style: Style::Line,
-                },
-                Series {
-                    name: "dZ",
-                    points: comp(2),
-                    style: Style::Line,
-                },
-            ],
+            (1, 2),
+            ("dY", "dZ"),
         ),
-    ));
-    out.push((
-        "fig05-compensation-deg.svg",
-        line_chart(
+        (
+            "fig05-compensation-deg.svg",
             "Compensation along the path, angles",
-            "x (mm)",
             "compensation (deg)",
-            &[
-                Series {
-                    name: "dB",
-                    points: comp(4),
-                    style: Style::Line,
-                },
-                Series {
-                    name: "dC",
-                    points: comp(5),
-                    style: Style::Line,
-                },
-            ],
+            (4, 5),
+            ("dB", "dC"),
         ),
-    ));
+    ] {
+        let mut p = Panel::new("", "x (mm)", unit)
+            .with(Series::new(na, comp(a), Style::Line, BLUE))
+            .with(Series::new(nb, comp(b), Style::Line, RED))
+            .legend_at(SeriesLabelPosition::LowerLeft);
+        p.travel = Some(travel);
+        out.push((name, figure(title, &[p], 1, &[], (900, 520))));
+    }
     let eval = plan::PlanEvaluator::new(&pc.plan);
-    for (name, axis, title, unit) in [
+    for (name, axis, title, unit, residual_unit, legend) in [
         (
             "fig06-path-z.svg",
             plan::Axis::Z,
             "Tool path in z (paper Fig. 6)",
-            "z (mm)",
+            "mm",
+            "planned - fit (µm)",
+            SeriesLabelPosition::LowerLeft,
         ),
         (
             "fig07-path-y.svg",
             plan::Axis::Y,
             "Tool path in y (paper Fig. 7)",
-            "y (mm)",
+            "mm",
+            "planned - fit (µm)",
+            SeriesLabelPosition::MiddleMiddle,
         ),
         (
             "fig08-path-b.svg",
             plan::Axis::B,
             "Tool path in B (paper Fig. 8)",
-            "B (deg)",
+            "deg",
+            "planned - fit (0.001°)",
+            SeriesLabelPosition::LowerLeft,
         ),
     ] {
+        // Residuals in µm or thousandths of a degree.
+        let scale = 1e3;
+        let letter = axis.to_string();
+        let y_label = format!(
+            "{} ({unit})",
+            if unit == "deg" {
+                letter.to_uppercase()
+            } else {
+                letter
+            }
+        );
         let (Some(planned), Some(cad)) = (pc.planned.get(&axis), pc.cad.get(&axis)) else {
             continue;
         };
@@ -182,86 +504,256 @@ pub fn experiment_plots(r: &ExperimentReport) -> Vec<(&'static str, String)> {
                 (x, eval.planned_at_u(axis, u).unwrap_or(f64::NAN))
             })
             .collect();
-        out.push((
-            name,
-            line_chart(
-                title,
-                "x (mm)",
-                unit,
-                &[
-                    Series {
-                        name: "CAD",
-                        points: xs.iter().copied().zip(cad.iter().copied()).collect(),
-                        style: Style::Points,
-                    },
-                    Series {
-                        name: "planned (CAD + compensation)",
-                        points: xs.iter().copied().zip(planned.iter().copied()).collect(),
-                        style: Style::Points,
-                    },
-                    Series {
-                        name: "Bézier fit",
-                        points: fitted,
-                        style: Style::Line,
-                    },
-                ],
-            ),
-        ));
+        let residual: Vec<(f64, f64)> = xs
+            .iter()
+            .zip(&pc.u)
+            .zip(planned)
+            .map(|((x, u), p)| {
+                (
+                    *x,
+                    (p - eval.planned_at_u(axis, *u).unwrap_or(f64::NAN)) * scale,
+                )
+            })
+            .collect();
+        let order = pc.plan.axes.get(&axis).map_or(0, |a| a.order);
+        let max_err = pc.plan.axes.get(&axis).map_or(0.0, |a| a.max_error);
+        let mut top = Panel::new(
+            format!("order {order} Bézier fit, max error {max_err:.2e} {unit}"),
+            "x (mm)",
+            &y_label,
+        )
+        .with(Series::new(
+            "Bézier fit of the planned path",
+            fitted,
+            Style::Line,
+            BLUE,
+        ))
+        .with(Series::new(
+            "CAD",
+            xs.iter().copied().zip(cad.iter().copied()).collect(),
+            Style::Dots,
+            GREEN,
+        ))
+        .with(Series::new(
+            "planned (CAD + compensation)",
+            xs.iter().copied().zip(planned.iter().copied()).collect(),
+            Style::Points,
+            RED,
+        ))
+        .legend_at(legend);
+        top.travel = Some(travel);
+        let span = (xs[0].min(xs[xs.len() - 1]), xs[0].max(xs[xs.len() - 1]));
+        let xr = pad(span);
+        top.x_range = Some(xr);
+        let mut bottom = Panel::new(
+            "residual of the fit at the planned points",
+            "x (mm)",
+            residual_unit,
+        )
+        .with(Series::new(
+            "",
+            vec![(xr.0, 0.0), (xr.1, 0.0)],
+            Style::Dashed,
+            GREY,
+        ))
+        .with(Series::new("", residual, Style::Points, RED));
+        bottom.x_range = Some(xr);
+        out.push((name, figure(title, &[top, bottom], 1, &[3, 2], (900, 760))));
     }
+
+    // Fig. 11: the lateral deviation of both runs; the compensated one on its own axis.
+    let cycle_s = r
+        .compensated
+        .records
+        .get(1)
+        .map_or(0.012, |c| c.time_s - r.compensated.records[0].time_s)
+        .max(1e-4);
+    let revolution_s = 60.0 / r.truth.ripple.spindle_rpm.max(1.0);
+    let window = (revolution_s / cycle_s).round() as usize;
     let weld = |run: &crate::ClosedLoopRun, f: fn(&sim_robot::CycleRecord) -> (f64, f64)| {
         run.records
             .iter()
-            .filter(|r| r.phase == Phase::Weld)
-            .step_by(5)
+            .filter(|c| c.phase == Phase::Weld)
             .map(f)
             .collect::<Vec<_>>()
     };
+    let lat_u = weld(&r.uncompensated, |c| (c.true_x_mm, c.lateral_mm));
+    let lat_c = weld(&r.compensated, |c| (c.true_x_mm, c.lateral_mm));
+    let (mean_u, mean_c) = (running_mean(&lat_u, window), running_mean(&lat_c, window));
+    let every = |v: &[(f64, f64)], n: usize| v.iter().step_by(n).copied().collect::<Vec<_>>();
+    let mut p = Panel::new(
+        format!(
+            "RMS {:.3} mm compensated, {:.3} mm uncompensated (paper: 0.24, 2.8); thin: every 2nd cycle, thick: mean over a spindle revolution",
+            r.compensated.summary.rms_lateral_mm, r.uncompensated.summary.rms_lateral_mm
+        ),
+        "x (mm)",
+        "uncompensated: lateral deviation (mm)",
+    )
+    .with(Series::new("", every(&lat_u, 2), Style::Thin, RED))
+    .with(Series::new("uncompensated", every(&mean_u, 2), Style::Line, RED));
+    p.series.insert(
+        0,
+        Series::new(
+            "",
+            {
+                let r = pad(data_range(
+                    &[Series::new("", lat_u.clone(), Style::Line, RED)],
+                    None,
+                    false,
+                ));
+                vec![(r.0, 0.0), (r.1, 0.0)]
+            },
+            Style::Dashed,
+            GREY,
+        ),
+    );
+    p.y_range = Some(symmetric(&lat_u));
+    p.secondary = Some(Secondary {
+        y_label: "compensated: lateral deviation (mm)",
+        series: vec![
+            Series::new("", every(&lat_c, 2), Style::Thin, BLUE),
+            Series::new("compensated", every(&mean_c, 2), Style::Line, BLUE),
+        ],
+        y_range: Some(symmetric(&lat_c)),
+    });
+    p.travel = Some(travel);
+    p.legend = SeriesLabelPosition::UpperLeft;
     out.push((
         "fig11-lateral-deviation.svg",
-        line_chart(
-            "Lateral deviation of the tool (paper Fig. 11)",
-            "x (mm)",
-            "lateral deviation (mm)",
-            &[
-                Series {
-                    name: "compensated",
-                    points: weld(&r.compensated, |c| (c.true_x_mm, c.lateral_mm)),
-                    style: Style::Line,
-                },
-                Series {
-                    name: "uncompensated",
-                    points: weld(&r.uncompensated, |c| (c.true_x_mm, c.lateral_mm)),
-                    style: Style::Line,
-                },
-            ],
+        figure(
+            "Lateral deviation of the tool (paper Fig. 11), positive to the left of the travel",
+            &[p],
+            1,
+            &[],
+            (1000, 560),
         ),
     ));
-    let all = |run: &crate::ClosedLoopRun| {
-        run.records
+
+    // Figs 12-13: the axial force of each run, the whole run and the plunge.
+    let plunge_end = r
+        .compensated
+        .records
+        .iter()
+        .find(|c| c.phase != Phase::Plunge)
+        .map_or(6.0, |c| c.time_s);
+    let mut panels = Vec::new();
+    for (run, fig, label) in [
+        (&r.compensated, "Fig. 12", "compensated"),
+        (&r.uncompensated, "Fig. 13", "uncompensated"),
+    ] {
+        let color = if label == "compensated" { BLUE } else { RED };
+        let force: Vec<(f64, f64)> = run.records.iter().map(|c| (c.time_s, c.force_n)).collect();
+        let set: Vec<(f64, f64)> = run
+            .records
             .iter()
-            .step_by(5)
+            .map(|c| (c.time_s, c.setpoint_n))
+            .collect();
+        let mean = running_mean(&force, window);
+        let s = &run.summary;
+        let welding: Vec<(f64, f64)> = run
+            .records
+            .iter()
+            .filter(|c| c.phase == Phase::Weld)
             .map(|c| (c.time_s, c.force_n))
-            .collect::<Vec<_>>()
-    };
-    out.push((
-        "fig12-13-axial-force.svg",
-        line_chart(
-            "Axial force Fz (paper Figs 12-13)",
+            .collect();
+        let weld_y = pad(data_range(
+            &[Series::new("", welding, Style::Line, color)],
+            None,
+            true,
+        ));
+        let mut whole = Panel::new(
+            format!(
+                "{fig}: {label}, the weld (mean {:.0} N, RMS error {:.1} N)",
+                s.mean_force_n, s.force_rms_error_n
+            ),
             "time (s)",
             "Fz (N)",
-            &[
-                Series {
-                    name: "compensated",
-                    points: all(&r.compensated),
-                    style: Style::Line,
-                },
-                Series {
-                    name: "uncompensated",
-                    points: all(&r.uncompensated),
-                    style: Style::Line,
-                },
-            ],
+        )
+        .with(Series::new("", every(&force, 2), Style::Thin, color))
+        .with(Series::new(
+            "mean over a spindle revolution",
+            every(&mean, 2),
+            Style::Line,
+            color,
+        ))
+        .with(Series::new("set point", set.clone(), Style::Dashed, BLACK));
+        whole.x_range = Some(pad((plunge_end, force.last().map_or(1.0, |p| p.0))));
+        whole.y_range = Some((weld_y.0.min(7900.0), weld_y.1.max(8100.0)));
+        let zoom_x = (-0.2, plunge_end + 1.5);
+        let mut plunge = Panel::new(
+            format!("{fig}: {label}, the plunge (600, 2000, 8000 N)"),
+            "time (s)",
+            "Fz (N)",
+        )
+        .with(Series::new("measured", force.clone(), Style::Line, color))
+        .with(Series::new("set point", set, Style::Dashed, BLACK));
+        plunge.x_range = Some(zoom_x);
+        plunge.y_range = Some((0.0, pad(data_range(&plunge.series, Some(zoom_x), true)).1));
+        panels.push(whole);
+        panels.push(plunge);
+    }
+    out.push((
+        "fig12-13-axial-force.svg",
+        figure(
+            "Axial force Fz (paper Figs 12-13)",
+            &panels,
+            2,
+            &[],
+            (1300, 820),
         ),
     ));
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_panel_with_a_second_axis_and_the_travel_arrow() {
+        let big: Vec<(f64, f64)> = (0..50)
+            .map(|i| (f64::from(i), 2.5 + 0.01 * f64::from(i)))
+            .collect();
+        let small: Vec<(f64, f64)> = (0..50)
+            .map(|i| (f64::from(i), 0.006 * (f64::from(i) * 0.3).sin()))
+            .collect();
+        let mut p = Panel::new("a panel", "x (mm)", "big (mm)").with(Series::new(
+            "big",
+            big,
+            Style::Line,
+            colors::RED,
+        ));
+        p.secondary = Some(Secondary {
+            y_label: "small (mm)",
+            series: vec![Series::new("small", small, Style::Line, colors::BLUE)],
+            y_range: None,
+        });
+        p.travel = Some(-1.0);
+        let below = Panel::new("below", "x (mm)", "residual").with(Series::new(
+            "",
+            vec![(0.0, -0.0), (1.0, 0.0)],
+            Style::Points,
+            colors::RED,
+        ));
+        let svg = figure("title", &[p, below], 1, &[3, 2], (800, 700));
+        for text in [
+            "title",
+            "a panel",
+            "below",
+            "big (mm)",
+            "small (mm)",
+            "big (left axis)",
+            "small (right axis)",
+            "travel",
+        ] {
+            assert!(svg.contains(text), "missing {text:?}");
+        }
+        // The small series has ticks of its own scale on the right axis, and no "-0" label.
+        let label = |t: &str| svg.contains(&format!(">\n{t}\n<"));
+        assert!(label("0.004") && label("-0.004"));
+        assert!(!label("-0") && !label("-0.0"));
+        assert_eq!(tick(&-0.0), "0");
+        assert_eq!(tick(&2.5), "2.5");
+        assert_eq!(tick(&8000.0), "8000");
+    }
 }
