@@ -12,7 +12,8 @@ use std::hint::black_box;
 
 /// Commanded joints along the middle half of the paper's seam, 0.06 mm apart (one 12 ms cycle
 /// at 300 mm/min), each pose pressed 7.5 mm into the plate along the tool axis (about the
-/// deflection plus the penetration at 8000 N).
+/// deflection plus the penetration at 8000 N; 9-12 kN here, the full truth's arm sagging under
+/// gravity too, with no teach).
 fn commands(model: &RobotModel, poses: &[KukaPose]) -> Vec<Joints> {
     let n = 6000;
     (0..n)

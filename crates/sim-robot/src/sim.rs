@@ -26,7 +26,8 @@ use crate::workpiece::{Workpiece, WorkpieceError};
 /// Everything a run needs.
 #[derive(Debug, Clone)]
 pub struct SimConfig {
-    /// The robot's kinematics and the planner's stiffness model.
+    /// The controller's nominal kinematics: its inverse kinematics for commanding, its forward
+    /// kinematics for what it reports. The true arm is [`TruthModel::arm`].
     pub model: RobotModel,
     /// The true joint compliance is the truth's (the paper's identified stiffness) times
     /// (1 + error) per joint.
