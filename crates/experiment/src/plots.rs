@@ -452,7 +452,7 @@ pub fn experiment_plots(r: &ExperimentReport) -> Vec<(&'static str, String)> {
         let mut p = Panel::new("", "x (mm)", unit)
             .with(Series::new(na, comp(a), Style::Line, BLUE))
             .with(Series::new(nb, comp(b), Style::Line, RED))
-            .legend_at(SeriesLabelPosition::LowerLeft);
+            .legend_at(SeriesLabelPosition::MiddleMiddle);
         p.travel = Some(travel);
         out.push((name, figure(title, &[p], 1, &[], (900, 520))));
     }
