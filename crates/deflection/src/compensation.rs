@@ -6,7 +6,7 @@
 //! With that sign, dX is the **compensation**: the offset added to the CAD path (Eq. 12,
 //! P_BP = P_CAD + dP). The physical **deflection** of the TCP under load is its negative.
 
-use nalgebra::{Rotation3, Vector3, Vector6};
+use nalgebra::{Matrix3, Rotation3, Vector3, Vector6};
 
 use crate::kinematics::{Configuration, IkError, Joints};
 use crate::model::RobotModel;
@@ -82,6 +82,56 @@ pub enum WrenchFrame {
     Tool,
     /// The robot base frame.
     Base,
+    /// The seam frame at the TCP (see [`seam_frame`]): t along travel (the path tangent made
+    /// normal to the tool axis), l = n × t across the seam, n along the tool axis into the
+    /// workpiece (tool z). Components in the order (t, l, n). It follows the travel direction
+    /// while the tool may keep its orientation about its own axis.
+    Seam,
+}
+
+/// Why a seam-frame wrench cannot be turned into base components at a pose.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum SeamFrameError {
+    /// The wrench is given in the seam frame but no travel direction was given.
+    #[error("the wrench is given in the seam frame, which needs the travel direction at the pose")]
+    NoTravel,
+    /// The travel direction is not finite or (nearly) parallel to the tool axis.
+    #[error(
+        "the travel direction ({:.4}, {:.4}, {:.4}) is not finite or runs along the tool axis: the seam frame is undefined",
+        .travel[0], .travel[1], .travel[2]
+    )]
+    Degenerate {
+        /// The travel direction given (base frame).
+        travel: [f64; 3],
+    },
+}
+
+/// The seam frame at a TCP (base frame), as a rotation whose columns are t, l, n:
+///
+/// - n = the tool's z axis (into the workpiece), the third column of `tool_rotation`;
+/// - t = `travel` with its component along n removed, normalised (the direction of travel in
+///   the plane normal to the tool axis);
+/// - l = n × t (across the seam).
+///
+/// `travel` is any vector along the direction of travel (base frame; its length does not
+/// matter). `None` when it is not finite or lies within 1e-6 rad of the tool axis.
+pub fn seam_frame(tool_rotation: &Rotation3<f64>, travel: &Vector3<f64>) -> Option<Rotation3<f64>> {
+    let n = tool_rotation.matrix().column(2).into_owned();
+    let norm = travel.norm();
+    if !(norm.is_finite() && norm > 0.0) {
+        return None;
+    }
+    let along = travel / norm;
+    let t = along - n * along.dot(&n);
+    let tn = t.norm();
+    if !(tn > 1e-6) {
+        return None;
+    }
+    let t = t / tn;
+    let l = n.cross(&t);
+    Some(Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[
+        t, l, n,
+    ])))
 }
 
 /// The process wrench: what the robot exerts on the workpiece at the TCP, with the frame of
@@ -103,12 +153,37 @@ impl ProcessWrench {
         }
     }
 
+    /// The paper's wrench with its components in the seam frame (t, l, n): on the paper's seam
+    /// the tool's x axis points against travel (the weld runs in -x with A = 0, C = 180°), so
+    /// tool x = -t, tool y = -l, tool z = n, and the paper's tool-frame F = (-420, -150, 8000) N,
+    /// M = (0, 0, -75) N·m is F = (420, 150, 8000) N, M = (0, 0, -75) N·m in (t, l, n): the
+    /// robot pushes the workpiece 420 N forward along travel (the advance force), 150 N across,
+    /// 8000 N into it, and the torque about the tool axis is -75 N·m.
+    pub fn paper_seam() -> Self {
+        Self {
+            wrench: Wrench::new([420.0, 150.0, 8000.0], [0.0, 0.0, -75.0]),
+            frame: WrenchFrame::Seam,
+        }
+    }
+
     /// The wrench in base-frame components, for a tool whose rotation in the base is
-    /// `tool_rotation`.
-    pub fn in_base(&self, tool_rotation: &Rotation3<f64>) -> Wrench {
+    /// `tool_rotation`, travelling along `travel` (base frame, any length; needed for the seam
+    /// frame only, see [`seam_frame`]).
+    pub fn in_base(
+        &self,
+        tool_rotation: &Rotation3<f64>,
+        travel: Option<&Vector3<f64>>,
+    ) -> Result<Wrench, SeamFrameError> {
         match self.frame {
-            WrenchFrame::Base => self.wrench,
-            WrenchFrame::Tool => self.wrench.rotated(tool_rotation),
+            WrenchFrame::Base => Ok(self.wrench),
+            WrenchFrame::Tool => Ok(self.wrench.rotated(tool_rotation)),
+            WrenchFrame::Seam => {
+                let travel = travel.ok_or(SeamFrameError::NoTravel)?;
+                let r = seam_frame(tool_rotation, travel).ok_or(SeamFrameError::Degenerate {
+                    travel: [travel.x, travel.y, travel.z],
+                })?;
+                Ok(self.wrench.rotated(&r))
+            }
         }
     }
 }
@@ -196,6 +271,23 @@ pub struct PoseAnalysis {
     pub joint_torque: Vector6<f64>,
     /// The compensation dX of Eq. 6.
     pub compensation: Compensation,
+    /// The rotational part of the compensation before L_b: the small rotation ω = J_ω·K⁻¹·Γ
+    /// (base frame, radians, a rotation vector) that, applied on the left of the CAD
+    /// orientation (R = exp([ω]×)·R_CAD), cancels the tool's tilt under load to first order.
+    /// [`Compensation`]'s dA, dB, dC are L_b·ω, the same rotation as rates of the KUKA angles.
+    pub compensation_rotation: Vector3<f64>,
+}
+
+/// Why the model cannot be evaluated at a pose.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum AnalysisError {
+    /// No inverse kinematics in the configuration.
+    #[error(transparent)]
+    Ik(#[from] IkError),
+    /// The process wrench cannot be put in base components (seam frame without a travel
+    /// direction, or travel along the tool axis).
+    #[error(transparent)]
+    SeamFrame(#[from] SeamFrameError),
 }
 
 impl PoseAnalysis {
@@ -248,24 +340,39 @@ impl RobotModel {
     }
 
     /// The whole model at a TCP pose (mm, degrees, base frame): inverse kinematics in `cfg`,
-    /// the process wrench turned into the base frame, joint torque and compensation.
+    /// the process wrench turned into the base frame, joint torque and compensation. A wrench
+    /// in the seam frame needs the travel direction: use [`RobotModel::analyse_along`].
     pub fn analyse(
         &self,
         pose: &KukaPose,
         wrench: &ProcessWrench,
         cfg: Configuration,
-    ) -> Result<PoseAnalysis, IkError> {
+    ) -> Result<PoseAnalysis, AnalysisError> {
+        self.analyse_along(pose, None, wrench, cfg)
+    }
+
+    /// [`RobotModel::analyse`] with the direction of travel at the pose (base frame, any
+    /// length), which a wrench in the seam frame needs (tool and base frames ignore it).
+    pub fn analyse_along(
+        &self,
+        pose: &KukaPose,
+        travel: Option<&Vector3<f64>>,
+        wrench: &ProcessWrench,
+        cfg: Configuration,
+    ) -> Result<PoseAnalysis, AnalysisError> {
         let tcp = pose.to_isometry();
         let q = self.inverse(&tcp, cfg)?;
-        let w = wrench.in_base(&tcp.rotation.to_rotation_matrix());
+        let w = wrench.in_base(&tcp.rotation.to_rotation_matrix(), travel)?;
         let jac = self.jacobian(&q);
         let tau = jac.transpose() * w.to_vector() + self.gravity_torque(&q);
         let dq = tau.component_div(&self.stiffness());
-        let comp = l_a(pose.a.to_radians(), pose.b.to_radians()) * jac * dq;
+        let twist = jac * dq;
+        let comp = l_a(pose.a.to_radians(), pose.b.to_radians()) * twist;
         Ok(PoseAnalysis {
             joints: q,
             joint_torque: tau,
             compensation: Compensation(PoseOffset::from_si(&comp)),
+            compensation_rotation: Vector3::new(twist[3], twist[4], twist[5]),
         })
     }
 }

@@ -18,7 +18,8 @@ pub mod model;
 pub mod pose;
 
 pub use compensation::{
-    Compensation, Deflection, PoseAnalysis, PoseOffset, ProcessWrench, Wrench, WrenchFrame,
+    AnalysisError, Compensation, Deflection, PoseAnalysis, PoseOffset, ProcessWrench,
+    SeamFrameError, Wrench, WrenchFrame, seam_frame,
 };
 pub use kinematics::{Configuration, Elbow, IkError, Joints, Shoulder, Wrist};
 pub use model::{ModelError, RobotModel};

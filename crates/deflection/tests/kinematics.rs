@@ -208,3 +208,76 @@ fn gravity_term_is_zero_without_masses_and_sags_the_arm_with_them() {
     let c = heavy.compensation(&q, &Wrench::default()).0;
     assert!(c.dz.abs() > 0.01);
 }
+
+/// On the paper's seam (travel in -x, A = 0, C = 180°) the tool's x axis points against travel,
+/// so the paper's tool-frame wrench is (420, 150, 8000) N, (0, 0, -75) N·m in the seam frame
+/// (t, l, n), and both give the same compensation at every pose.
+#[test]
+fn the_paper_wrench_in_the_seam_frame_is_the_tool_frame_wrench_on_the_paper_seam() {
+    let m = model();
+    let cfg = Configuration::default();
+    let travel = nalgebra::Vector3::new(-1.0, 0.0, 0.0);
+    for (b, dz) in [(-9.129768, 0.0), (0.0, 0.1), (13.374, -0.2)] {
+        let pose = KukaPose::new(1150.0, 2008.093, 850.0, 0.0, b, 180.0);
+        // The travel direction along the plate (any slope: the frame removes the tool-axis part).
+        let travel = travel + nalgebra::Vector3::new(0.0, 0.0, dz);
+        let tool = m.analyse(&pose, &ProcessWrench::paper(), cfg).unwrap();
+        let seam = m
+            .analyse_along(&pose, Some(&travel), &ProcessWrench::paper_seam(), cfg)
+            .unwrap();
+        let (a, s) = (
+            tool.compensation.0.to_array(),
+            seam.compensation.0.to_array(),
+        );
+        for i in 0..6 {
+            assert!(
+                (a[i] - s[i]).abs() < 1e-9,
+                "B {b}, {i}: {} vs {}",
+                a[i],
+                s[i]
+            );
+        }
+    }
+    // Without a travel direction a seam-frame wrench is an error, not a guess.
+    let pose = KukaPose::new(1150.0, 2008.093, 850.0, 0.0, 0.0, 180.0);
+    assert!(m.analyse(&pose, &ProcessWrench::paper_seam(), cfg).is_err());
+}
+
+#[test]
+fn the_seam_frame_is_right_handed_with_n_the_tool_axis_and_t_along_travel() {
+    use deflection::seam_frame;
+    use nalgebra::Vector3;
+    let pose = KukaPose::new(0.0, 0.0, 0.0, 30.0, 10.0, 170.0);
+    let r = pose.to_isometry().rotation.to_rotation_matrix();
+    let travel = Vector3::new(0.3, 1.0, 0.2);
+    let f = seam_frame(&r, &travel).unwrap();
+    let m = f.matrix();
+    let (t, l, n) = (m.column(0), m.column(1), m.column(2));
+    assert!((m.transpose() * m - nalgebra::Matrix3::identity()).norm() < 1e-12);
+    assert!((m.determinant() - 1.0).abs() < 1e-12);
+    assert!((n - r.matrix().column(2)).norm() < 1e-15);
+    assert!(t.dot(&travel) > 0.0 && t.dot(&n).abs() < 1e-15);
+    assert!((l - n.cross(&t)).norm() < 1e-15);
+    // Travel along the tool axis, zero or NaN: undefined.
+    let axis = r.matrix().column(2).into_owned();
+    assert!(seam_frame(&r, &axis).is_none());
+    assert!(seam_frame(&r, &Vector3::zeros()).is_none());
+    assert!(seam_frame(&r, &Vector3::new(f64::NAN, 0.0, 0.0)).is_none());
+}
+
+/// The rotational part of Eq. 6 is the rotation vector whose KUKA-angle rates are dA, dB, dC.
+#[test]
+fn the_compensation_rotation_maps_to_the_angle_rates_by_l_b() {
+    let m = model();
+    let pose = KukaPose::new(1300.0, 1900.0, 860.0, 12.0, -6.0, 175.0);
+    let a = m
+        .analyse(&pose, &ProcessWrench::paper(), Configuration::default())
+        .unwrap();
+    let rates =
+        deflection::pose::l_b(pose.a.to_radians(), pose.b.to_radians()) * a.compensation_rotation;
+    let c = a.compensation.0;
+    for (got, want) in [(rates.x, c.da), (rates.y, c.db), (rates.z, c.dc)] {
+        assert!((got.to_degrees() - want).abs() < 1e-12, "{got} vs {want}");
+    }
+    assert!(a.compensation_rotation.norm() > 1e-4);
+}

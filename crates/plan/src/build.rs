@@ -5,7 +5,9 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use bezier::{FitError, FitOptions, Parametrisation, ParametrisationError};
-use deflection::{Configuration, IkError, ModelError, PoseAnalysis, ProcessWrench, RobotModel};
+use deflection::{
+    AnalysisError, Configuration, ModelError, PoseAnalysis, ProcessWrench, RobotModel,
+};
 
 use crate::axis::Axis;
 use crate::format::{
@@ -112,7 +114,7 @@ pub enum PlanError {
         /// The line of the pose.
         line: u64,
         /// The kinematic error (names the pose).
-        error: IkError,
+        error: AnalysisError,
     },
     /// The path cannot be parametrised by x.
     #[error("{source_name} line {line}: {problem}")]
