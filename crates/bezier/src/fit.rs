@@ -138,6 +138,17 @@ pub enum FitError {
         /// What went wrong.
         reason: &'static str,
     },
+    /// The order asked for is below what the end conditions need (3 with both ends fixed, 1
+    /// with one).
+    #[error(
+        "an order-{order} curve cannot meet the end conditions: they need order {needed} or more"
+    )]
+    OrderTooLowForEnds {
+        /// The order asked for.
+        order: usize,
+        /// The lowest order that can meet them.
+        needed: usize,
+    },
     /// [`FitOptions`] are inconsistent.
     #[error("invalid fit options: {field} {reason}")]
     InvalidOptions {
@@ -236,65 +247,229 @@ fn check_samples(u: &[f64], values: &[f64]) -> Result<(), FitError> {
     Ok(())
 }
 
+/// The value and first derivative a fitted curve must have at one of its ends: `value` in the
+/// units of the values, `derivative` = dP/du in those units per unit of `u`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct EndCondition {
+    /// P at the end, units of the values.
+    pub value: f64,
+    /// dP/du at the end, units of the values per unit of `u`.
+    pub derivative: f64,
+}
+
+/// End conditions for [`fit_with_ends`]: where given, the curve's value and first derivative
+/// at u = 0 (`start`) and u = 1 (`end`) are fixed, so that consecutive segments join with C¹
+/// continuity. `Default` is no condition (the plain least-squares fit).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct EndConditions {
+    /// Value and derivative at u = 0.
+    pub start: Option<EndCondition>,
+    /// Value and derivative at u = 1.
+    pub end: Option<EndCondition>,
+}
+
+impl EndConditions {
+    /// The lowest order that can meet the conditions: 3 with both ends (4 fixed control
+    /// points), 1 with one end, 0 with none.
+    #[must_use]
+    pub fn min_order(&self) -> usize {
+        match (self.start.is_some(), self.end.is_some()) {
+            (true, true) => 3,
+            (true, false) | (false, true) => 1,
+            (false, false) => 0,
+        }
+    }
+
+    /// The control points an order-`order` curve must have to meet the conditions, as
+    /// (index, value): P_0 = v_0, P_1 = v_0 + d_0 / n at the start, P_n = v_1,
+    /// P_{n-1} = v_1 - d_1 / n at the end. `order >= min_order()`.
+    fn fixed(&self, order: usize, out: &mut Vec<(usize, f64)>) {
+        let n = order as f64;
+        if let Some(c) = self.start {
+            out.push((0, c.value));
+            out.push((1, c.value + c.derivative / n));
+        }
+        if let Some(c) = self.end {
+            out.push((order - 1, c.value - c.derivative / n));
+            out.push((order, c.value));
+        }
+    }
+
+    fn validate(&self) -> Result<(), FitError> {
+        for (field, c) in [("start", self.start), ("end", self.end)] {
+            if let Some(c) = c
+                && !(c.value.is_finite() && c.derivative.is_finite())
+            {
+                return Err(FitError::InvalidOptions {
+                    field,
+                    reason: format!("end condition {c:?} is not finite"),
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// [`fit`] with the value and derivative fixed at the ends given in `ends`: the remaining
+/// control points minimise `Σ (P(u_i) - values_i)²`. Units as for [`fit`].
+///
+/// Errors: those of [`fit`], [`FitError::OrderTooLowForEnds`] when `order <
+/// ends.min_order()`, and [`FitError::InvalidOptions`] for a non-finite condition. With no
+/// free control point left (order 3 with both ends, a Hermite cubic) the curve is the
+/// conditions alone; it still needs one sample to be measured.
+pub fn fit_with_ends(
+    u: &[f64],
+    values: &[f64],
+    order: usize,
+    ends: &EndConditions,
+) -> Result<Fit, FitError> {
+    ends.validate()?;
+    check_samples(u, values)?;
+    fit_checked_with(u, values, order, ends)
+}
+
+/// [`fit_to_tolerance`] with end conditions: orders from `max(options.min_order,
+/// ends.min_order())` up, the first that meets the tolerance, else
+/// [`FitError::ToleranceNotMet`] with the best one. An order stops being tried when it would
+/// have more free control points than samples.
+pub fn fit_to_tolerance_with_ends(
+    u: &[f64],
+    values: &[f64],
+    options: &FitOptions,
+    ends: &EndConditions,
+) -> Result<Fit, FitError> {
+    options.validate()?;
+    ends.validate()?;
+    check_samples(u, values)?;
+    let fixed = 2 * (usize::from(ends.start.is_some()) + usize::from(ends.end.is_some()));
+    let min_order = options.min_order.max(ends.min_order());
+    if min_order > options.max_order {
+        return Err(FitError::OrderTooLowForEnds {
+            order: options.max_order,
+            needed: min_order,
+        });
+    }
+    // Free control points = order + 1 - fixed must not exceed the samples.
+    let top = options
+        .max_order
+        .min((u.len() + fixed).saturating_sub(1))
+        .max(min_order);
+    let mut best = fit_checked_with(u, values, min_order, ends)?;
+    if best.max_error <= options.tolerance {
+        return Ok(best);
+    }
+    for order in min_order + 1..=top {
+        let candidate = fit_checked_with(u, values, order, ends)?;
+        if candidate.max_error <= options.tolerance {
+            return Ok(candidate);
+        }
+        if candidate.max_error < best.max_error {
+            best = candidate;
+        }
+    }
+    Err(FitError::ToleranceNotMet {
+        tolerance: options.tolerance,
+        max_order: top,
+        best_max_error: best.max_error,
+        best: Box::new(best),
+    })
+}
+
 /// [`fit`] on samples already checked for lengths and finiteness.
 fn fit_checked(u: &[f64], values: &[f64], order: usize) -> Result<Fit, FitError> {
+    fit_checked_with(u, values, order, &EndConditions::default())
+}
+
+/// The fit with end conditions on checked samples.
+fn fit_checked_with(
+    u: &[f64],
+    values: &[f64],
+    order: usize,
+    ends: &EndConditions,
+) -> Result<Fit, FitError> {
     if order > MAX_ORDER {
         return Err(FitError::OrderTooHigh {
             order,
             max: MAX_ORDER,
         });
     }
+    if order < ends.min_order() {
+        return Err(FitError::OrderTooLowForEnds {
+            order,
+            needed: ends.min_order(),
+        });
+    }
+    let mut fixed = Vec::with_capacity(4);
+    ends.fixed(order, &mut fixed);
     let cols = order + 1;
+    let is_fixed = |c: usize| fixed.iter().any(|&(i, _)| i == c);
+    let free: Vec<usize> = (0..cols).filter(|&c| !is_fixed(c)).collect();
     let m = u.len();
-    if m < cols {
+    if m < free.len().max(1) {
         return Err(FitError::TooFewSamples {
             samples: m,
             order,
-            needed: cols,
+            needed: free.len().max(1),
         });
     }
 
     let mut row = [0.0; MAX_CONTROL_POINTS];
     let row = &mut row[..cols];
-    let mut a = DMatrix::<f64>::zeros(m, cols);
+    let mut a = DMatrix::<f64>::zeros(m, free.len());
+    let mut rhs = DVector::from_column_slice(values);
     for (r, &ui) in u.iter().enumerate() {
         bernstein_row(ui, row);
-        for (c, &b) in row.iter().enumerate() {
-            a[(r, c)] = b;
+        for &(c, v) in &fixed {
+            rhs[r] -= row[c] * v;
+        }
+        for (k, &c) in free.iter().enumerate() {
+            a[(r, k)] = row[c];
         }
     }
 
-    let qr = a.qr();
-    let r = qr.r();
-    let svd = SVD::try_new(r.clone(), false, false, f64::EPSILON, 100_000).ok_or(
-        FitError::Numerical {
-            order,
-            reason: "the SVD of the triangular factor did not converge",
-        },
-    )?;
-    let sigma_max = svd.singular_values.max();
-    let sigma_min = svd.singular_values.min();
-    let threshold = f64::EPSILON * m.max(cols) as f64 * sigma_max;
-    let rank = svd
-        .singular_values
-        .iter()
-        .filter(|&&s| s > threshold)
-        .count();
-    if rank < cols {
-        return Err(FitError::RankDeficient { order, rank });
+    let mut points = vec![0.0; cols];
+    for &(c, v) in &fixed {
+        points[c] = v;
     }
-
-    let mut rhs = DVector::from_column_slice(values);
-    qr.q_tr_mul(&mut rhs);
-    let top = rhs.rows(0, cols).into_owned();
-    let coefficients = r
-        .solve_upper_triangular(&top)
-        .ok_or(FitError::RankDeficient { order, rank })?;
-    let curve =
-        BezierCurve::new(coefficients.as_slice().to_vec()).map_err(|_| FitError::Numerical {
-            order,
-            reason: "a control point is not finite",
-        })?;
+    let mut condition_number = 1.0;
+    if !free.is_empty() {
+        let n_free = free.len();
+        let qr = a.qr();
+        let r = qr.r();
+        let svd = SVD::try_new(r.clone(), false, false, f64::EPSILON, 100_000).ok_or(
+            FitError::Numerical {
+                order,
+                reason: "the SVD of the triangular factor did not converge",
+            },
+        )?;
+        let sigma_max = svd.singular_values.max();
+        let sigma_min = svd.singular_values.min();
+        let threshold = f64::EPSILON * m.max(n_free) as f64 * sigma_max;
+        let rank = svd
+            .singular_values
+            .iter()
+            .filter(|&&s| s > threshold)
+            .count();
+        if rank < n_free {
+            return Err(FitError::RankDeficient {
+                order,
+                rank: rank + fixed.len(),
+            });
+        }
+        qr.q_tr_mul(&mut rhs);
+        let top = rhs.rows(0, n_free).into_owned();
+        let coefficients = r
+            .solve_upper_triangular(&top)
+            .ok_or(FitError::RankDeficient { order, rank })?;
+        for (k, &c) in free.iter().enumerate() {
+            points[c] = coefficients[k];
+        }
+        condition_number = sigma_max / sigma_min;
+    }
+    let curve = BezierCurve::new(points).map_err(|_| FitError::Numerical {
+        order,
+        reason: "a control point is not finite",
+    })?;
 
     let mut max_error = 0.0_f64;
     let mut max_error_index = 0;
@@ -318,7 +493,7 @@ fn fit_checked(u: &[f64], values: &[f64], order: usize) -> Result<Fit, FitError>
         max_error,
         max_error_index,
         rms_error: (sum_sq / m as f64).sqrt(),
-        condition_number: sigma_max / sigma_min,
+        condition_number,
     })
 }
 
@@ -469,5 +644,96 @@ mod tests {
             fit_to_tolerance(&u, &v, &too_few),
             Err(FitError::TooFewSamples { order: 4, .. })
         ));
+    }
+
+    #[test]
+    fn end_conditions_are_met_exactly_and_a_curve_with_them_is_recovered() {
+        // A quintic sampled at 40 points; its own end values and derivatives as conditions.
+        let c = BezierCurve::new(vec![1.0, -2.0, 4.0, 0.5, 3.0, -1.0]).unwrap();
+        let u: Vec<f64> = (0..40).map(|k| k as f64 / 39.0).collect();
+        let v: Vec<f64> = u.iter().map(|&u| c.eval(u)).collect();
+        let at = |u: f64| {
+            let (value, derivative) = c.eval_with_derivative(u);
+            EndCondition { value, derivative }
+        };
+        let ends = EndConditions {
+            start: Some(at(0.0)),
+            end: Some(at(1.0)),
+        };
+        let f = fit_with_ends(&u, &v, 5, &ends).unwrap();
+        for (a, b) in f.curve.control_points().iter().zip(c.control_points()) {
+            assert!((a - b).abs() < 1e-9, "{a} vs {b}");
+        }
+        // Conditions that differ from the data are still met exactly, at the cost of the error.
+        let bent = EndConditions {
+            start: Some(EndCondition {
+                value: 1.5,
+                derivative: 0.0,
+            }),
+            end: None,
+        };
+        let f = fit_with_ends(&u, &v, 6, &bent).unwrap();
+        let (p0, d0) = f.curve.eval_with_derivative(0.0);
+        assert!((p0 - 1.5).abs() < 1e-15 && d0.abs() < 1e-12, "{p0} {d0}");
+        assert!(f.max_error > 0.1);
+        // Order 3 with both ends is the Hermite cubic: no free control point.
+        let h = fit_with_ends(&u, &v, 3, &ends).unwrap();
+        assert_eq!(h.curve.order(), 3);
+        assert!((h.curve.eval(1.0) - c.eval(1.0)).abs() < 1e-15);
+        assert_eq!(
+            fit_with_ends(&u, &v, 2, &ends).unwrap_err(),
+            FitError::OrderTooLowForEnds {
+                order: 2,
+                needed: 3
+            }
+        );
+    }
+
+    #[test]
+    fn segments_fitted_with_shared_end_conditions_join_with_c1() {
+        // sin over two periods, split in two at u = 0.5 of the whole: the join value and slope
+        // are given to both halves, each fitted to 1e-6 by order escalation.
+        let m = 200;
+        let s: Vec<f64> = (0..m).map(|k| k as f64 / (m - 1) as f64).collect();
+        let f = |s: f64| (4.0 * std::f64::consts::PI * s).sin();
+        let df = |s: f64| 4.0 * std::f64::consts::PI * (4.0 * std::f64::consts::PI * s).cos();
+        let (left, right): (Vec<usize>, Vec<usize>) = (0..m).partition(|&k| s[k] <= 0.5);
+        let join = EndCondition {
+            value: f(0.5),
+            derivative: df(0.5) * 0.5, // per unit of the half's u
+        };
+        let opts = FitOptions {
+            tolerance: 1e-6,
+            min_order: 0,
+            max_order: 20,
+        };
+        let fit_half = |idx: &[usize], s0: f64, ends: EndConditions| {
+            let u: Vec<f64> = idx.iter().map(|&k| (s[k] - s0) / 0.5).collect();
+            let v: Vec<f64> = idx.iter().map(|&k| f(s[k])).collect();
+            fit_to_tolerance_with_ends(&u, &v, &opts, &ends).unwrap()
+        };
+        let a = fit_half(
+            &left,
+            0.0,
+            EndConditions {
+                start: None,
+                end: Some(join),
+            },
+        );
+        let b = fit_half(
+            &right,
+            0.5,
+            EndConditions {
+                start: Some(join),
+                end: None,
+            },
+        );
+        assert!(a.max_error <= 1e-6 && b.max_error <= 1e-6);
+        let (va, da) = a.curve.eval_with_derivative(1.0);
+        let (vb, db) = b.curve.eval_with_derivative(0.0);
+        assert!(
+            (va - vb).abs() < 1e-14 && (da - db).abs() < 1e-9,
+            "{va} {vb} {da} {db}"
+        );
     }
 }

@@ -17,7 +17,11 @@
 //!   paper's Eq. 10), with a rank check from the singular values of the triangular factor.
 //! - [`fit_to_tolerance`]: order escalation until `max |error| <= tolerance` (paper §3.2), with
 //!   a typed [`FitError::ToleranceNotMet`] carrying the best fit when the maximum order is reached.
-//! - [`Parametrisation`]: u from x (paper Eq. 8), requiring strictly monotonic x.
+//! - [`fit_with_ends`], [`fit_to_tolerance_with_ends`]: the same with the value and derivative
+//!   fixed at either end ([`EndConditions`]), so that segments of a long seam join with C¹
+//!   continuity.
+//! - [`Parametrisation`]: u from x (paper Eq. 8), requiring strictly monotonic x, or from the
+//!   arc length s along a path.
 //!
 //! ```
 //! use bezier::{fit_to_tolerance, FitOptions, Parametrisation};
@@ -42,7 +46,10 @@ mod param;
 
 pub use basis::{bernstein, bernstein_row};
 pub use curve::{BezierCurve, BezierError};
-pub use fit::{DEFAULT_MAX_ORDER, Fit, FitError, FitOptions, fit, fit_to_tolerance};
+pub use fit::{
+    DEFAULT_MAX_ORDER, EndCondition, EndConditions, Fit, FitError, FitOptions, fit,
+    fit_to_tolerance, fit_to_tolerance_with_ends, fit_with_ends,
+};
 pub use param::{Direction, Parametrisation, ParametrisationError};
 
 /// The highest order (degree) of a [`BezierCurve`]: 32.

@@ -1,4 +1,5 @@
-//! How the curve parameter `u` relates to the path: for now "by x" (paper Eq. 8).
+//! How the curve parameter `u` relates to the path: by x (paper Eq. 8), or by the arc length s
+//! along the robot program's path.
 
 use std::fmt;
 
@@ -66,13 +67,21 @@ pub enum ParametrisationError {
         /// The x at u = 1.
         x1: f64,
     },
+    /// The arc-length span `s0 .. s1` is not finite or not increasing.
+    #[error("s0 = {s0} and s1 = {s1} must be finite with s0 < s1 (mm of arc length)")]
+    InvalidArcLength {
+        /// The arc length at u = 0, mm.
+        s0: f64,
+        /// The arc length at u = 1, mm.
+        s1: f64,
+    },
 }
 
 /// How the dimensionless curve parameter `u` maps to the path.
 ///
-/// Serialised with a `kind` tag, e.g. `{"kind": "x", "x0": 1522.5, "x1": 777.229}`;
-/// deserialisation validates the span. Non-exhaustive: an arc-length kind is planned, so match
-/// with a wildcard arm and construct through the functions below.
+/// Serialised with a `kind` tag, e.g. `{"kind": "x", "x0": 1522.5, "x1": 777.229}` or
+/// `{"kind": "arc-length", "s0": 0.0, "s1": 1256.6}`; deserialisation validates the span.
+/// Non-exhaustive: match with a wildcard arm and construct through the functions below.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(try_from = "ParametrisationRepr", into = "ParametrisationRepr")]
 #[non_exhaustive]
@@ -87,6 +96,16 @@ pub enum Parametrisation {
         /// x at u = 1 (the last sample), mm.
         x1: f64,
     },
+    /// By the arc length s (mm) along a path: `u = (s - s0) / (s1 - s0)`, `s0 < s1`, both
+    /// finite. Which path s is measured along is said by the user of the parametrisation (the
+    /// robot program's path in a plan).
+    #[non_exhaustive]
+    ArcLength {
+        /// s at u = 0, mm.
+        s0: f64,
+        /// s at u = 1, mm.
+        s1: f64,
+    },
 }
 
 /// The serde shape of [`Parametrisation`], validated on the way in.
@@ -95,6 +114,8 @@ pub enum Parametrisation {
 enum ParametrisationRepr {
     #[serde(rename = "x")]
     ByX { x0: f64, x1: f64 },
+    #[serde(rename = "arc-length")]
+    ArcLength { s0: f64, s1: f64 },
 }
 
 impl Parametrisation {
@@ -150,34 +171,69 @@ impl Parametrisation {
         }
     }
 
-    /// The serde tag of this kind: `"x"` for [`Parametrisation::ByX`].
+    /// An arc-length parametrisation with `u = 0` at `s0` and `u = 1` at `s1` (mm). Error: an
+    /// end not finite or `s0 >= s1`.
+    pub fn arc_length_span(s0: f64, s1: f64) -> Result<Parametrisation, ParametrisationError> {
+        if s0.is_finite() && s1.is_finite() && s0 < s1 && (s1 - s0).is_finite() {
+            Ok(Parametrisation::ArcLength { s0, s1 })
+        } else {
+            Err(ParametrisationError::InvalidArcLength { s0, s1 })
+        }
+    }
+
+    /// The serde tag of this kind: `"x"` for [`Parametrisation::ByX`], `"arc-length"` for
+    /// [`Parametrisation::ArcLength`].
     #[must_use]
     pub fn kind(&self) -> &'static str {
         match self {
             Parametrisation::ByX { .. } => "x",
+            Parametrisation::ArcLength { .. } => "arc-length",
         }
     }
 
+    /// The span of the parameter's coordinate: (x0, x1) or (s0, s1), mm.
+    #[must_use]
+    pub fn span(&self) -> (f64, f64) {
+        match *self {
+            Parametrisation::ByX { x0, x1 } => (x0, x1),
+            Parametrisation::ArcLength { s0, s1 } => (s0, s1),
+        }
+    }
+
+    /// The curve parameter `u` (dimensionless) at the parameter's coordinate `c` (mm): x for
+    /// [`Parametrisation::ByX`], s for [`Parametrisation::ArcLength`]: `(c - c0) / (c1 - c0)`.
+    /// Not clamped. No allocation.
+    #[must_use]
+    pub fn u_from(&self, c: f64) -> f64 {
+        let (c0, c1) = self.span();
+        (c - c0) / (c1 - c0)
+    }
+
+    /// The coordinate (x or s, mm) at `u`: `(1 - u) c0 + u c1`, exact at the ends, not clamped.
+    #[must_use]
+    pub fn from_u(&self, u: f64) -> f64 {
+        let (c0, c1) = self.span();
+        (1.0 - u) * c0 + u * c1
+    }
+
     /// The curve parameter `u` (dimensionless) at path coordinate `x` (mm):
-    /// `(x - x0) / (x1 - x0)`.
+    /// `(x - x0) / (x1 - x0)`. For an arc-length parametrisation the argument is s (as
+    /// [`Parametrisation::u_from`]).
     ///
     /// Not clamped: an x before `x0` or beyond `x1` gives `u < 0` or `u > 1`, so the caller sees
     /// that the tool is off the fitted span and decides (clamp to `[0, 1]` to hold the end
     /// values, or stop). No allocation.
     #[must_use]
     pub fn u_from_x(&self, x: f64) -> f64 {
-        match *self {
-            Parametrisation::ByX { x0, x1 } => (x - x0) / (x1 - x0),
-        }
+        self.u_from(x)
     }
 
     /// The path coordinate x (mm) at curve parameter `u`: `(1 - u) x0 + u x1`, exact at
-    /// `u = 0` and `u = 1`. Not clamped (a `u` outside `[0, 1]` extrapolates linearly).
+    /// `u = 0` and `u = 1`. Not clamped (a `u` outside `[0, 1]` extrapolates linearly). For an
+    /// arc-length parametrisation it is s (as [`Parametrisation::from_u`]).
     #[must_use]
     pub fn x_from_u(&self, u: f64) -> f64 {
-        match *self {
-            Parametrisation::ByX { x0, x1 } => (1.0 - u) * x0 + u * x1,
-        }
+        self.from_u(u)
     }
 }
 
@@ -187,6 +243,7 @@ impl TryFrom<ParametrisationRepr> for Parametrisation {
     fn try_from(repr: ParametrisationRepr) -> Result<Self, Self::Error> {
         match repr {
             ParametrisationRepr::ByX { x0, x1 } => Parametrisation::x_span(x0, x1),
+            ParametrisationRepr::ArcLength { s0, s1 } => Parametrisation::arc_length_span(s0, s1),
         }
     }
 }
@@ -195,6 +252,7 @@ impl From<Parametrisation> for ParametrisationRepr {
     fn from(param: Parametrisation) -> Self {
         match param {
             Parametrisation::ByX { x0, x1 } => ParametrisationRepr::ByX { x0, x1 },
+            Parametrisation::ArcLength { s0, s1 } => ParametrisationRepr::ArcLength { s0, s1 },
         }
     }
 }
@@ -212,6 +270,17 @@ mod tests {
         assert_eq!(p.u_from_x(12.0), -0.25);
         assert_eq!(p.x_from_u(1.0), 2.0);
         assert_eq!(p.x_from_u(0.0), 10.0);
+    }
+
+    #[test]
+    fn arc_length_spans_and_their_serde_form() {
+        let p = Parametrisation::arc_length_span(0.0, 1256.5).unwrap();
+        assert_eq!(p.kind(), "arc-length");
+        assert_eq!(p.u_from(628.25), 0.5);
+        assert_eq!(p.from_u(1.0), 1256.5);
+        assert!(Parametrisation::arc_length_span(5.0, 5.0).is_err());
+        assert!(Parametrisation::arc_length_span(5.0, 1.0).is_err());
+        assert!(Parametrisation::arc_length_span(0.0, f64::INFINITY).is_err());
     }
 
     #[test]
