@@ -22,10 +22,15 @@ fn control_points(plan: &serde_json::Value, axis: &str) -> Vec<f64> {
 fn plan_at_order_5_reproduces_table_2() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("plan.json");
+    // The paper's figures: its LIN program, parametrised by x.
     let o = run(&[
         "plan",
         "--poses",
         CAD,
+        "--program",
+        "lin",
+        "--param",
+        "x",
         "--axes",
         "y,z,b",
         "--compensate",
@@ -78,7 +83,18 @@ fn plan_at_order_5_reproduces_table_2() {
 
 #[test]
 fn automatic_order_meets_the_tolerance() {
-    let o = run(&["plan", "--poses", CAD, "--tolerance", "0.01", "--json"]);
+    let o = run(&[
+        "plan",
+        "--poses",
+        CAD,
+        "--program",
+        "lin",
+        "--param",
+        "x",
+        "--tolerance",
+        "0.01",
+        "--json",
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let plan: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     for axis in ["y", "z", "b"] {

@@ -34,6 +34,9 @@ pub enum FrameArg {
     Tool,
     /// Robot base frame.
     Base,
+    /// Seam frame: t along travel (the seam's tangent), l = n × t across, n along the tool axis
+    /// into the workpiece.
+    Seam,
 }
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
@@ -62,13 +65,15 @@ pub struct RobotArgs {
     /// Robot model file (TOML); default: the embedded KUKA KR500-2MT (config/kr500-2mt.toml).
     #[arg(long, value_name = "FILE.toml")]
     pub robot: Option<PathBuf>,
-    /// Force the robot exerts on the workpiece at the TCP, N (default: the paper's -420,-150,8000).
+    /// Force the robot exerts on the workpiece at the TCP, N (default: the paper's, -420,-150,8000
+    /// in the tool frame, 420,150,8000 in the seam frame).
     #[arg(long, value_name = "FX,FY,FZ", allow_hyphen_values = true, value_parser = parse_vec3)]
     pub force: Option<[f64; 3]>,
     /// Torque the robot exerts on the workpiece about the TCP, N·m (default: 0,0,-75).
     #[arg(long, value_name = "MX,MY,MZ", allow_hyphen_values = true, value_parser = parse_vec3)]
     pub torque: Option<[f64; 3]>,
-    /// Frame of the force and torque components.
+    /// Frame of the force and torque components (seam: t along travel, l = n × t, n the tool
+    /// axis; follows the seam while the tool keeps its orientation about its axis).
     #[arg(long, value_enum, default_value_t = FrameArg::Tool)]
     pub frame: FrameArg,
     /// Inverse-kinematics shoulder configuration.
@@ -88,7 +93,10 @@ impl RobotArgs {
     }
 
     pub fn wrench(&self) -> ProcessWrench {
-        let paper = ProcessWrench::paper().wrench;
+        let paper = match self.frame {
+            FrameArg::Seam => ProcessWrench::paper_seam().wrench,
+            FrameArg::Tool | FrameArg::Base => ProcessWrench::paper().wrench,
+        };
         let force = self
             .force
             .unwrap_or([paper.force.x, paper.force.y, paper.force.z]);
@@ -100,6 +108,7 @@ impl RobotArgs {
             frame: match self.frame {
                 FrameArg::Tool => WrenchFrame::Tool,
                 FrameArg::Base => WrenchFrame::Base,
+                FrameArg::Seam => WrenchFrame::Seam,
             },
         }
     }

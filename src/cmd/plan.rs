@@ -4,8 +4,10 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::Args;
+use clap::ValueEnum;
 use plan::build::{DEFAULT_MAX_ORDER, DEFAULT_TOLERANCE};
-use plan::{Axis, OrderChoice, PlanRequest};
+use plan::krl::{KrlOptions, POSCORR_MARGIN_DEG, POSCORR_MARGIN_MM, krl_name, poscorr_limits};
+use plan::{Axis, OrderChoice, ParamKind, PlanRequest, ProgramKind};
 
 use super::common::{RobotArgs, check_distinct, load_poses};
 
@@ -67,6 +69,24 @@ fn parse_compensate(s: &str) -> Result<AxisList, String> {
     }
 }
 
+/// The robot program's path.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum ProgramArg {
+    /// The straight LIN from the first to the last CAD pose (the paper's nominal path).
+    Lin,
+    /// A SPLINE through every CAD pose (RSI then carries only the compensation).
+    Spline,
+}
+
+/// The parameter of the plan's curves.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum ParamArg {
+    /// u by x (paper Eq. 8; x strictly monotonic; lin program only).
+    X,
+    /// The arc length along the program path (any seam), from projecting the robot's position.
+    ArcLength,
+}
+
 /// Fit the compensated CAD path with Bézier curves and write the plan.
 #[derive(Args, Debug)]
 pub struct PlanArgs {
@@ -92,6 +112,20 @@ pub struct PlanArgs {
     /// Highest order tried when the order is chosen automatically.
     #[arg(long)]
     pub max_order: Option<usize>,
+    /// The robot program's path; default: spline for a seam given with --poses, lin for the
+    /// paper's embedded path (its figures).
+    #[arg(long, value_enum)]
+    pub program: Option<ProgramArg>,
+    /// The parameter of the curves; default: x with the lin program, arc-length with spline.
+    #[arg(long, value_enum)]
+    pub param: Option<ParamArg>,
+    /// Also write the KRL program (.src) of the plan's program path, and print the POSCORR
+    /// limits the plan needs.
+    #[arg(long, value_name = "OUT.src")]
+    pub krl: Option<PathBuf>,
+    /// Travel speed along the seam for the KRL program's $VEL.CP, mm/min.
+    #[arg(long, value_name = "MM_PER_MIN", default_value_t = 300.0)]
+    pub speed: f64,
     /// Plan file to write (JSON); default: only print the summary.
     #[arg(short = 'o', long = "output", value_name = "PLAN.json")]
     pub output: Option<PathBuf>,
@@ -104,6 +138,24 @@ pub fn plan(args: PlanArgs) -> anyhow::Result<()> {
     let path = load_poses(args.poses.as_deref())?;
     let (robot, robot_info) = args.robot.load_robot()?;
     let axes = args.axes.0.clone();
+    let program = match args.program {
+        Some(ProgramArg::Lin) => ProgramKind::Lin,
+        Some(ProgramArg::Spline) => ProgramKind::Spline,
+        None if args.poses.is_some() => ProgramKind::Spline,
+        None => ProgramKind::Lin,
+    };
+    let param = match (args.param, program) {
+        (Some(ParamArg::X), _) => ParamKind::X,
+        (Some(ParamArg::ArcLength), _) => ParamKind::ArcLength,
+        (None, ProgramKind::Lin) => ParamKind::X,
+        (None, ProgramKind::Spline) => ParamKind::ArcLength,
+    };
+    if !(args.speed.is_finite() && args.speed > 0.0) {
+        anyhow::bail!(
+            "--speed: must be a finite number > 0 (mm/min), got {}",
+            args.speed
+        );
+    }
     let req = PlanRequest {
         path: &path,
         robot: &robot,
@@ -120,14 +172,40 @@ pub fn plan(args: PlanArgs) -> anyhow::Result<()> {
             Some(n) => OrderChoice::Fixed(n),
             None => OrderChoice::Max(args.max_order.unwrap_or(DEFAULT_MAX_ORDER)),
         },
+        program,
+        param,
     };
     let outcome = plan::build_plan(&req)?;
     for w in &outcome.warnings {
         tracing::warn!("{w}");
     }
+    let inputs = [args.poses.as_deref(), args.robot.robot.as_deref()];
     if let Some(out) = &args.output {
-        check_distinct(out, &[args.poses.as_deref(), args.robot.robot.as_deref()])?;
+        check_distinct(out, &inputs)?;
+    }
+    if let Some(krl) = &args.krl {
+        check_distinct(krl, &inputs)?;
+        if args.output.as_deref() == Some(krl.as_path()) {
+            anyhow::bail!("--krl and -o name the same file {}", krl.display());
+        }
+    }
+    if let Some(out) = &args.output {
         outcome.plan.save(out)?;
+    }
+    if let Some(krl) = &args.krl {
+        let stem = krl
+            .file_stem()
+            .map_or_else(|| "fsw_weld".into(), |s| s.to_string_lossy().into_owned());
+        let tool = robot.tool.translation.vector * 1e3;
+        let opts = KrlOptions {
+            name: krl_name(&stem),
+            speed_mm_per_min: args.speed,
+            configuration: req.configuration,
+            first_joints: outcome.analyses[0].joints,
+            tool_mm: [tool.x, tool.y, tool.z],
+            approach_mm: 50.0,
+        };
+        plan::file::write_atomically(krl, |w| plan::krl::write_krl(w, &outcome.plan, &opts))?;
     }
     if args.json {
         println!("{}", outcome.plan.to_json());
@@ -135,6 +213,16 @@ pub fn plan(args: PlanArgs) -> anyhow::Result<()> {
         print!("{}", outcome.plan.summary_table());
         if let Some(out) = &args.output {
             println!("wrote {}", out.display());
+        }
+        if let Some(krl) = &args.krl {
+            let limits = poscorr_limits(&outcome.plan, POSCORR_MARGIN_MM, POSCORR_MARGIN_DEG);
+            println!(
+                "POSCORR limits for the RSI context (largest |correction| + {POSCORR_MARGIN_MM} mm / {POSCORR_MARGIN_DEG} deg):"
+            );
+            for l in limits.lines() {
+                println!("  {l}");
+            }
+            println!("wrote {}", krl.display());
         }
     }
     Ok(())

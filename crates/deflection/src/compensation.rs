@@ -124,7 +124,7 @@ pub fn seam_frame(tool_rotation: &Rotation3<f64>, travel: &Vector3<f64>) -> Opti
     let along = travel / norm;
     let t = along - n * along.dot(&n);
     let tn = t.norm();
-    if !(tn > 1e-6) {
+    if tn.is_nan() || tn <= 1e-6 {
         return None;
     }
     let t = t / tn;

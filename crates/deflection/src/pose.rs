@@ -112,6 +112,17 @@ pub fn l_a(a: f64, b: f64) -> nalgebra::Matrix6<f64> {
     m
 }
 
+/// Wraps an angle in degrees into (-180°, 180°], with 0 (not -0) for a multiple of 360°.
+pub fn wrap_deg(x: f64) -> f64 {
+    let mut y = x % 360.0;
+    if y <= -180.0 {
+        y += 360.0;
+    } else if y > 180.0 {
+        y -= 360.0;
+    }
+    if y == 0.0 { 0.0 } else { y }
+}
+
 /// Wraps an angle in radians into (-π, π].
 pub fn wrap_pi(x: f64) -> f64 {
     let two_pi = std::f64::consts::TAU;

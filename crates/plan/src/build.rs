@@ -1,20 +1,29 @@
-//! Building a plan: deflection along the CAD path (Eq. 6), compensation added (Eq. 12), one
-//! Bézier fit per axis with the order raised until the tolerance holds (paper §3).
+//! Building a plan: deflection along the CAD path (Eq. 6), compensation added (Eq. 12), the
+//! robot program's path, and Bézier fits of the corrected axes with the order raised until the
+//! tolerance holds (paper §3): one curve per axis in u by x (the paper), or C¹ segments in the
+//! arc length s along the program path.
 
 use std::collections::BTreeMap;
+use std::fmt;
 use std::path::Path;
+use std::str::FromStr;
 
-use bezier::{FitError, FitOptions, Parametrisation, ParametrisationError};
+use bezier::{BezierCurve, FitError, FitOptions, Parametrisation, ParametrisationError};
 use deflection::{
-    AnalysisError, Configuration, ModelError, PoseAnalysis, ProcessWrench, RobotModel,
+    AnalysisError, Configuration, KukaPose, ModelError, PoseAnalysis, ProcessWrench, RobotModel,
+    WrenchFrame,
 };
+use nalgebra::Vector3;
 
 use crate::axis::Axis;
+use crate::correction::{abc_of_rotation_vector, apply_correction};
 use crate::format::{
-    AxisPlan, FORMAT, Nominal, OrderChoice, Plan, PlanInputs, PosesInfo, Range, RobotInfo, VERSION,
-    WrenchInfo,
+    AxisPlan, AxisSegment, FORMAT, OrderChoice, Plan, PlanInputs, PosesInfo, Range, RobotInfo,
+    VERSION, WrenchInfo,
 };
 use crate::poses::{PosePath, unwrap_degrees};
+use crate::program::{Program, ProgramError, ProgramPath, SAME_POINT_MM};
+use crate::segments::{SegmentError, SegmentOrder, fit_segments};
 
 /// Default fit tolerance: the paper's ξ = 0.01 (mm for lengths, degrees for angles).
 pub const DEFAULT_TOLERANCE: f64 = 0.01;
@@ -22,8 +31,10 @@ pub const DEFAULT_TOLERANCE: f64 = 0.01;
 pub const DEFAULT_MAX_ORDER: usize = 20;
 /// The paper's planned axes.
 pub const PAPER_AXES: [Axis; 3] = [Axis::Y, Axis::Z, Axis::B];
-/// Samples over u in [0, 1] used for the correction range of a plan.
+/// Samples over u in [0, 1] used for the correction range of a plan by x.
 const RANGE_SAMPLES: usize = 1001;
+/// Samples per segment used for the correction range of an arc-length plan.
+const RANGE_SAMPLES_PER_SEGMENT: usize = 64;
 
 /// Loads a robot model file, or the embedded KR500-2MT for `None`, with its provenance.
 pub fn load_robot(path: Option<&Path>) -> Result<(RobotModel, RobotInfo), ModelError> {
@@ -54,6 +65,66 @@ pub fn load_robot(path: Option<&Path>) -> Result<(RobotModel, RobotInfo), ModelE
     }
 }
 
+/// The robot program's path (`--program`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ProgramKind {
+    /// The straight LIN from the first to the last CAD pose (the paper).
+    Lin,
+    /// A SPLINE through every CAD pose.
+    Spline,
+}
+
+/// The plan's parameter (`--param`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ParamKind {
+    /// u by x (paper Eq. 8): needs x strictly monotonic; `lin` program only.
+    X,
+    /// The arc length s along the program path, from the projection of the reported position.
+    ArcLength,
+}
+
+impl fmt::Display for ProgramKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            ProgramKind::Lin => "lin",
+            ProgramKind::Spline => "spline",
+        })
+    }
+}
+
+impl fmt::Display for ParamKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            ParamKind::X => "x",
+            ParamKind::ArcLength => "arc-length",
+        })
+    }
+}
+
+impl FromStr for ProgramKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "lin" => Ok(ProgramKind::Lin),
+            "spline" => Ok(ProgramKind::Spline),
+            _ => Err(format!("`{s}` is not a program: expected lin or spline")),
+        }
+    }
+}
+
+impl FromStr for ParamKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "x" => Ok(ParamKind::X),
+            "arc-length" => Ok(ParamKind::ArcLength),
+            _ => Err(format!(
+                "`{s}` is not a parametrisation: expected x or arc-length"
+            )),
+        }
+    }
+}
+
 /// What to plan.
 #[derive(Debug, Clone)]
 pub struct PlanRequest<'a> {
@@ -73,13 +144,18 @@ pub struct PlanRequest<'a> {
     pub compensate: Vec<Axis>,
     /// Largest acceptable fit error at the CAD poses (mm for lengths, degrees for angles).
     pub tolerance: f64,
-    /// Fixed order, or automatic up to a maximum.
+    /// Fixed order, or automatic up to a maximum (per segment in an arc-length plan).
     pub order: OrderChoice,
+    /// The robot program's path.
+    pub program: ProgramKind,
+    /// The parameter of the curves.
+    pub param: ParamKind,
 }
 
 impl<'a> PlanRequest<'a> {
     /// The paper's request on a path: axes y, z, B all compensated, tolerance 0.01, order
-    /// automatic up to [`DEFAULT_MAX_ORDER`], default configuration, the paper's wrench.
+    /// automatic up to [`DEFAULT_MAX_ORDER`], default configuration, the paper's wrench, the
+    /// `lin` program parametrised by x.
     pub fn paper(path: &'a PosePath, robot: &'a RobotModel, robot_info: RobotInfo) -> Self {
         Self {
             path,
@@ -91,6 +167,8 @@ impl<'a> PlanRequest<'a> {
             compensate: PAPER_AXES.to_vec(),
             tolerance: DEFAULT_TOLERANCE,
             order: OrderChoice::Max(DEFAULT_MAX_ORDER),
+            program: ProgramKind::Lin,
+            param: ParamKind::X,
         }
     }
 }
@@ -106,7 +184,7 @@ pub enum PlanError {
         /// What was expected.
         problem: String,
     },
-    /// A pose has no inverse kinematics in the configuration.
+    /// A pose has no inverse kinematics in the configuration, or no seam frame.
     #[error("{source_name} line {line}: {error}")]
     Unreachable {
         /// The pose file.
@@ -126,11 +204,33 @@ pub enum PlanError {
         /// What is wrong.
         problem: String,
     },
+    /// The poses do not make a program path (or a seam tangent).
+    #[error("{source_name} line {line}: {error}")]
+    Program {
+        /// The pose file.
+        source_name: String,
+        /// The line of the pose at fault.
+        line: u64,
+        /// What is wrong.
+        error: ProgramError,
+    },
     /// A fit failed.
     #[error("axis {axis}: {error}")]
     Fit {
         /// The axis.
         axis: Axis,
+        /// The fit error.
+        error: FitError,
+    },
+    /// A segment's fit failed.
+    #[error("axis {axis}, segment s = {start:.3} .. {end:.3} mm: {error}")]
+    SegmentFit {
+        /// The axis.
+        axis: Axis,
+        /// Segment start, mm of arc length.
+        start: f64,
+        /// Segment end, mm.
+        end: f64,
         /// The fit error.
         error: FitError,
     },
@@ -143,12 +243,20 @@ pub struct PlanOutcome {
     pub plan: Plan,
     /// The model's result at every CAD pose.
     pub analyses: Vec<PoseAnalysis>,
-    /// u of every CAD pose.
+    /// u of every CAD pose (the plan parameter in [0, 1]).
     pub u: Vec<f64>,
+    /// Arc length of every CAD pose along the program path, mm (by x: its projection on the
+    /// line).
+    pub s: Vec<f64>,
     /// CAD value of every axis at every pose (angles unwrapped), mm or degrees.
     pub cad: BTreeMap<Axis, Vec<f64>>,
-    /// Planned (CAD plus compensation where compensated) value of each fitted axis.
+    /// Planned (CAD plus compensation where compensated) value of each fitted axis; for angles
+    /// with the `spline` program, the KUKA angles of the compensation rotation applied to the
+    /// CAD orientation (unwrapped).
     pub planned: BTreeMap<Axis, Vec<f64>>,
+    /// The values each axis's curves were fitted to, per pose: `planned` with the `lin`
+    /// program, the correction (compensation) with `spline`.
+    pub fitted: BTreeMap<Axis, Vec<f64>>,
     /// Notes for the user (e.g. a fixed order that misses the tolerance).
     pub warnings: Vec<String>,
 }
@@ -163,20 +271,73 @@ pub fn paper_plan() -> Plan {
         .plan
 }
 
-/// Computes the model along the path: one analysis per pose, errors naming the line.
+/// Whether a pose path is a closed seam: at least 4 poses, the last at the first's position.
+pub fn is_closed(path: &PosePath) -> bool {
+    let (Some(f), Some(l)) = (path.poses.first(), path.poses.last()) else {
+        return false;
+    };
+    let d = Vector3::new(l.x - f.x, l.y - f.y, l.z - f.z).norm();
+    path.poses.len() >= 4 && d <= SAME_POINT_MM
+}
+
+/// The spline through a path's CAD poses (closed when [`is_closed`]), errors naming the line.
+pub fn seam_spline(path: &PosePath) -> Result<ProgramPath, PlanError> {
+    let program = Program::Spline {
+        closed: is_closed(path),
+        points: path.poses.iter().map(KukaPose::to_array).collect(),
+    };
+    ProgramPath::new(&program).map_err(|e| program_error(path, e))
+}
+
+fn program_error(path: &PosePath, error: ProgramError) -> PlanError {
+    let index = match error {
+        ProgramError::NonFinite { index }
+        | ProgramError::Repeated { index }
+        | ProgramError::TurnsBack { index, .. }
+        | ProgramError::ToolTurns { index, .. } => index,
+        ProgramError::TooFew { .. } | ProgramError::ClosedLine => {
+            path.poses.len().saturating_sub(1)
+        }
+    };
+    PlanError::Program {
+        source_name: path.source.clone(),
+        line: path.line_of(index),
+        error,
+    }
+}
+
+/// The direction of travel at every CAD pose: the tangent of the spline through the poses
+/// ([`seam_spline`]), base frame, unit vectors.
+pub fn seam_tangents(path: &PosePath) -> Result<Vec<Vector3<f64>>, PlanError> {
+    let spline = seam_spline(path)?;
+    Ok(spline
+        .knots_s()
+        .iter()
+        .map(|&s| spline.tangent_at_s(s))
+        .collect())
+}
+
+/// Computes the model along the path: one analysis per pose, errors naming the line. A wrench
+/// in the seam frame takes the travel direction from [`seam_tangents`].
 pub fn analyse_path(
     robot: &RobotModel,
     path: &PosePath,
     wrench: &ProcessWrench,
     configuration: Configuration,
 ) -> Result<Vec<PoseAnalysis>, PlanError> {
+    let tangents = if wrench.frame == WrenchFrame::Seam {
+        Some(seam_tangents(path)?)
+    } else {
+        None
+    };
     path.poses
         .iter()
         .enumerate()
         .map(|(i, p)| {
+            let travel = tangents.as_ref().map(|t| &t[i]);
             robot
-                .analyse(p, wrench, configuration)
-                .map_err(|error| PlanError::Unreachable {
+                .analyse_along(p, travel, wrench, configuration)
+                .map_err(|error: AnalysisError| PlanError::Unreachable {
                     source_name: path.source.clone(),
                     line: path.line_of(i),
                     error,
@@ -185,8 +346,52 @@ pub fn analyse_path(
         .collect()
 }
 
-/// Builds the plan (paper §3.3): compensation per pose, added to the CAD values of the
-/// compensated axes, each fitted axis fitted in u (by x).
+fn range_of(v: &[f64]) -> Range {
+    Range {
+        min: v.iter().copied().fold(f64::INFINITY, f64::min),
+        max: v.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+    }
+}
+
+fn x_parametrisation(
+    path: &PosePath,
+    xs: &[f64],
+) -> Result<(Parametrisation, Vec<f64>), PlanError> {
+    Parametrisation::by_x(xs).map_err(|e| {
+        let (line, problem) = match &e {
+            ParametrisationError::NotMonotonic {
+                index,
+                previous,
+                value,
+                direction,
+            } => (
+                path.line_of(*index),
+                format!(
+                    "x = {value} mm breaks the strictly {direction} x of the path (line {}: x = \
+                     {previous} mm); parametrising by x needs x strictly monotonic along the seam \
+                     (--param arc-length does not)",
+                    path.line_of(index - 1)
+                ),
+            ),
+            ParametrisationError::NonFinite { index, .. } => (path.line_of(*index), e.to_string()),
+            _ => (0, e.to_string()),
+        };
+        PlanError::Parametrisation {
+            source_name: path.source.clone(),
+            line,
+            problem,
+        }
+    })
+}
+
+/// Builds the plan (paper §3.3): compensation per pose, the program path, and the fitted axes.
+///
+/// - `lin` program: the curves fit the planned absolute values (CAD plus compensation on the
+///   compensated axes; angles as KUKA angles), the correction is curve minus line.
+/// - `spline` program: the curves fit the correction itself: the compensation (mm) on x, y, z,
+///   and on A, B, C the KUKA angles of the compensation rotation exp([ω]×) (ω the rotational
+///   part of Eq. 6, base frame), applied on the left of the program's orientation (the
+///   controller's convention, [`crate::correction`]).
 pub fn build_plan(req: &PlanRequest<'_>) -> Result<PlanOutcome, PlanError> {
     if req.axes.is_empty() {
         return Err(PlanError::Request {
@@ -206,7 +411,16 @@ pub fn build_plan(req: &PlanRequest<'_>) -> Result<PlanOutcome, PlanError> {
             problem: format!("must be a finite number > 0, got {}", req.tolerance),
         });
     }
+    if req.program == ProgramKind::Spline && req.param == ParamKind::X {
+        return Err(PlanError::Request {
+            field: "--param",
+            problem: "the spline program is parametrised by arc length (--param arc-length); \
+                      x is the paper's parameter, for the lin program"
+                .into(),
+        });
+    }
     let path = req.path;
+    let n = path.poses.len();
     let analyses = analyse_path(req.robot, path, &req.wrench, req.configuration)?;
 
     let mut cad: BTreeMap<Axis, Vec<f64>> = BTreeMap::new();
@@ -221,127 +435,305 @@ pub fn build_plan(req: &PlanRequest<'_>) -> Result<PlanOutcome, PlanError> {
         }
         cad.insert(axis, v);
     }
-    let xs = &cad[&Axis::X];
-    let (parametrisation, u) = Parametrisation::by_x(xs).map_err(|e| {
-        let (line, problem) = match &e {
-            ParametrisationError::NotMonotonic {
-                index,
-                previous,
-                value,
-                direction,
-            } => (
-                path.line_of(*index),
-                format!(
-                    "x = {value} mm breaks the strictly {direction} x of the path (line {}: x = \
-                     {previous} mm); parametrising by x needs x strictly monotonic along the seam",
-                    path.line_of(index - 1)
-                ),
-            ),
-            ParametrisationError::NonFinite { index, .. } => (path.line_of(*index), e.to_string()),
-            _ => (0, e.to_string()),
-        };
-        PlanError::Parametrisation {
-            source_name: path.source.clone(),
-            line,
-            problem,
-        }
-    })?;
-
     let unwrapped = |i: usize| {
         let mut v = [0.0; 6];
         for axis in Axis::ALL {
             v[axis.index()] = cad[&axis][i];
         }
-        deflection::KukaPose::from_array(v)
+        KukaPose::from_array(v)
     };
-    let nominal = Nominal::Line {
-        start: unwrapped(0),
-        end: unwrapped(path.poses.len() - 1),
+    let program = match req.program {
+        ProgramKind::Lin => Program::Lin {
+            start: unwrapped(0),
+            end: unwrapped(n - 1),
+        },
+        ProgramKind::Spline => Program::Spline {
+            closed: is_closed(path),
+            points: path.poses.iter().map(KukaPose::to_array).collect(),
+        },
+    };
+    let prog = ProgramPath::new(&program).map_err(|e| program_error(path, e))?;
+    let length = prog.length_mm();
+
+    // The parameter of every pose.
+    let (parametrisation, u, s): (Parametrisation, Vec<f64>, Vec<f64>) = match req.param {
+        ParamKind::X => {
+            let (p, u) = x_parametrisation(path, &cad[&Axis::X])?;
+            let s = u.iter().map(|u| u * length).collect();
+            (p, u, s)
+        }
+        ParamKind::ArcLength => {
+            let s: Vec<f64> = match prog.line() {
+                Some(l) => {
+                    let mut s: Vec<f64> = path
+                        .poses
+                        .iter()
+                        .map(|p| (Vector3::new(p.x, p.y, p.z) - l.p0).dot(&l.dir))
+                        .collect();
+                    s[0] = 0.0;
+                    s[n - 1] = length;
+                    if let Some(i) = (1..n).find(|&i| s[i].is_nan() || s[i] <= s[i - 1]) {
+                        return Err(PlanError::Parametrisation {
+                            source_name: path.source.clone(),
+                            line: path.line_of(i),
+                            problem: format!(
+                                "the pose is at {:.3} mm along the line from the first to the last pose, \
+                                 not beyond the pose before it ({:.3} mm): the lin program needs the seam \
+                                 to advance along that line (--program spline does not)",
+                                s[i],
+                                s[i - 1]
+                            ),
+                        });
+                    }
+                    s
+                }
+                None => prog.knots_s().to_vec(),
+            };
+            let p = Parametrisation::arc_length_span(0.0, length).map_err(|e| {
+                PlanError::Parametrisation {
+                    source_name: path.source.clone(),
+                    line: 0,
+                    problem: e.to_string(),
+                }
+            })?;
+            let u = s.iter().map(|s| s / length).collect();
+            (p, u, s)
+        }
     };
 
-    let mut warnings = Vec::new();
-    let mut axes = BTreeMap::new();
+    // The values to fit and the planned values, per axis.
     let mut planned = BTreeMap::new();
+    let mut fitted = BTreeMap::new();
+    let mut compensation = BTreeMap::new();
+    let rotations: Vec<[f64; 3]> = analyses
+        .iter()
+        .map(|a| abc_of_rotation_vector(&a.compensation_rotation))
+        .collect();
     for &axis in &req.axes {
         let compensated = req.compensate.contains(&axis);
-        let comp: Vec<f64> = analyses
-            .iter()
-            .map(|a| {
-                if compensated {
-                    a.compensation.0.to_array()[axis.index()]
-                } else {
+        let comp: Vec<f64> = (0..n)
+            .map(|i| {
+                if !compensated {
                     0.0
+                } else if axis.is_angle() && req.program == ProgramKind::Spline {
+                    rotations[i][axis.index() - 3]
+                } else {
+                    analyses[i].compensation.0.to_array()[axis.index()]
                 }
             })
             .collect();
-        let values: Vec<f64> = cad[&axis].iter().zip(&comp).map(|(c, d)| c + d).collect();
-        let fit = match req.order {
-            OrderChoice::Fixed(n) => {
-                let f =
-                    bezier::fit(&u, &values, n).map_err(|error| PlanError::Fit { axis, error })?;
-                if f.max_error > req.tolerance {
-                    warnings.push(format!(
-                        "axis {axis}: order {n} leaves a max error of {:.4} {}, above the tolerance {} {}",
-                        f.max_error,
-                        axis.unit(),
-                        req.tolerance,
-                        axis.unit()
-                    ));
-                }
-                f
-            }
-            OrderChoice::Max(max_order) => {
-                let opts = FitOptions {
-                    tolerance: req.tolerance,
-                    min_order: 1,
-                    max_order,
+        let abs: Vec<f64> = if axis.is_angle() && req.program == ProgramKind::Spline {
+            let mut v: Vec<f64> = (0..n)
+                .map(|i| {
+                    let mut corr = [0.0; 6];
+                    if compensated {
+                        corr[3..].copy_from_slice(&rotations[i]);
+                    }
+                    apply_correction(&path.poses[i], &corr).to_array()[axis.index()]
+                })
+                .collect();
+            unwrap_degrees(&mut v);
+            v
+        } else {
+            cad[&axis].iter().zip(&comp).map(|(c, d)| c + d).collect()
+        };
+        let fit_values = match req.program {
+            ProgramKind::Lin => abs.clone(),
+            ProgramKind::Spline => comp.clone(),
+        };
+        compensation.insert(axis, (compensated, range_of(&comp)));
+        planned.insert(axis, abs);
+        fitted.insert(axis, fit_values);
+    }
+
+    let mut warnings = Vec::new();
+    let mut axes = BTreeMap::new();
+    match req.param {
+        ParamKind::X => {
+            for &axis in &req.axes {
+                let values = &fitted[&axis];
+                let fit = match req.order {
+                    OrderChoice::Fixed(order) => {
+                        let f = bezier::fit(&u, values, order)
+                            .map_err(|error| PlanError::Fit { axis, error })?;
+                        if f.max_error > req.tolerance {
+                            warnings.push(format!(
+                                "axis {axis}: order {order} leaves a max error of {:.4} {}, above the tolerance {} {}",
+                                f.max_error,
+                                axis.unit(),
+                                req.tolerance,
+                                axis.unit()
+                            ));
+                        }
+                        f
+                    }
+                    OrderChoice::Max(max_order) => {
+                        let opts = FitOptions {
+                            tolerance: req.tolerance,
+                            min_order: 1,
+                            max_order,
+                        };
+                        bezier::fit_to_tolerance(&u, values, &opts)
+                            .map_err(|error| PlanError::Fit { axis, error })?
+                    }
                 };
-                bezier::fit_to_tolerance(&u, &values, &opts)
-                    .map_err(|error| PlanError::Fit { axis, error })?
+                let line = |uk: f64| match &program {
+                    Program::Lin { start, end } => {
+                        let (a, b) = (start.to_array()[axis.index()], end.to_array()[axis.index()]);
+                        a + uk * (b - a)
+                    }
+                    Program::Spline { .. } => 0.0,
+                };
+                let (mut cmin, mut cmax) = (f64::INFINITY, f64::NEG_INFINITY);
+                for k in 0..RANGE_SAMPLES {
+                    let uk = k as f64 / (RANGE_SAMPLES - 1) as f64;
+                    let c = fit.curve.eval(uk) - line(uk);
+                    cmin = cmin.min(c);
+                    cmax = cmax.max(c);
+                }
+                let (compensated, comp_range) = compensation[&axis];
+                axes.insert(
+                    axis,
+                    AxisPlan {
+                        unit: axis.unit().into(),
+                        order: fit.curve.order(),
+                        control_points: fit.curve.control_points().to_vec(),
+                        segments: Vec::new(),
+                        max_error: fit.max_error,
+                        rms_error: fit.rms_error,
+                        compensated,
+                        compensation: comp_range,
+                        correction: Range {
+                            min: cmin,
+                            max: cmax,
+                        },
+                    },
+                );
             }
-        };
-        let (mut cmin, mut cmax) = (f64::INFINITY, f64::NEG_INFINITY);
-        for k in 0..RANGE_SAMPLES {
-            let uk = k as f64 / (RANGE_SAMPLES - 1) as f64;
-            let c = fit.curve.eval(uk) - nominal.at(axis, uk);
-            cmin = cmin.min(c);
-            cmax = cmax.max(c);
         }
-        let range = |v: &[f64]| Range {
-            min: v.iter().copied().fold(f64::INFINITY, f64::min),
-            max: v.iter().copied().fold(f64::NEG_INFINITY, f64::max),
-        };
-        axes.insert(
-            axis,
-            AxisPlan {
-                unit: axis.unit().into(),
-                order: fit.curve.order(),
-                control_points: fit.curve.control_points().to_vec(),
-                max_error: fit.max_error,
-                rms_error: fit.rms_error,
-                compensated,
-                compensation: range(&comp),
-                correction: Range {
-                    min: cmin,
-                    max: cmax,
-                },
-            },
-        );
-        planned.insert(axis, values);
+        ParamKind::ArcLength => {
+            let values: Vec<Vec<f64>> = req.axes.iter().map(|a| fitted[a].clone()).collect();
+            let names: Vec<String> = req.axes.iter().map(Axis::to_string).collect();
+            let tolerances = vec![req.tolerance; req.axes.len()];
+            let order = match req.order {
+                OrderChoice::Fixed(n) => SegmentOrder::Fixed(n),
+                OrderChoice::Max(n) => SegmentOrder::Max(n),
+            };
+            let segs = fit_segments(&s, &values, &tolerances, &names, order, &mut warnings)
+                .map_err(
+                    |SegmentError::Fit {
+                         axis,
+                         start,
+                         end,
+                         error,
+                     }| PlanError::SegmentFit {
+                        axis: req.axes[axis],
+                        start,
+                        end,
+                        error,
+                    },
+                )?;
+            for (k, &axis) in req.axes.iter().enumerate() {
+                let line = |sk: f64| match &program {
+                    Program::Lin { start, end } => {
+                        let (a, b) = (start.to_array()[axis.index()], end.to_array()[axis.index()]);
+                        a + sk / length * (b - a)
+                    }
+                    Program::Spline { .. } => 0.0,
+                };
+                let mut segments = Vec::with_capacity(segs.len());
+                let (mut cmin, mut cmax) = (f64::INFINITY, f64::NEG_INFINITY);
+                let (mut max_error, mut sum_sq, mut count) = (0.0_f64, 0.0, 0usize);
+                for g in &segs {
+                    let f = &g.fits[k];
+                    for j in 0..=RANGE_SAMPLES_PER_SEGMENT {
+                        let uj = j as f64 / RANGE_SAMPLES_PER_SEGMENT as f64;
+                        let c = f.curve.eval(uj) - line(g.start + uj * (g.end - g.start));
+                        cmin = cmin.min(c);
+                        cmax = cmax.max(c);
+                    }
+                    max_error = max_error.max(f.max_error);
+                    segments.push(AxisSegment {
+                        start: g.start,
+                        end: g.end,
+                        order: f.curve.order(),
+                        control_points: f.curve.control_points().to_vec(),
+                        max_error: f.max_error,
+                    });
+                }
+                // RMS over all poses from the curves themselves (a pose at a break counted once).
+                let breaks: Vec<f64> = segs.iter().map(|g| g.start).chain([length]).collect();
+                let curves: Vec<BezierCurve> =
+                    segs.iter().map(|g| g.fits[k].curve.clone()).collect();
+                for (si, vi) in s.iter().zip(&fitted[&axis]) {
+                    let e = crate::segments::eval_segments(&breaks, &curves, *si) - vi;
+                    sum_sq += e * e;
+                    count += 1;
+                }
+                let (compensated, comp_range) = compensation[&axis];
+                axes.insert(
+                    axis,
+                    AxisPlan {
+                        unit: axis.unit().into(),
+                        order: segments.iter().map(|g| g.order).max().unwrap_or(0),
+                        control_points: Vec::new(),
+                        segments,
+                        max_error,
+                        rms_error: (sum_sq / count.max(1) as f64).sqrt(),
+                        compensated,
+                        compensation: comp_range,
+                        correction: Range {
+                            min: cmin,
+                            max: cmax,
+                        },
+                    },
+                );
+            }
+        }
+    }
+
+    // With the lin program, angle corrections are differences of KUKA angles (the paper's
+    // method); the controller applies them as a rotation. Say where the two differ.
+    if req.program == ProgramKind::Lin && req.axes.iter().any(|a| a.is_angle()) {
+        let mut worst = (0.0_f64, 0usize);
+        for i in 0..n {
+            let line_pose = prog.pose_at_s(s[i]);
+            let mut intended = line_pose.to_array();
+            let mut diff = [0.0; 6];
+            for &axis in req.axes.iter().filter(|a| a.is_angle()) {
+                intended[axis.index()] = planned[&axis][i];
+                diff[axis.index()] = planned[&axis][i] - line_pose.to_array()[axis.index()];
+            }
+            let applied = apply_correction(&line_pose, &diff).to_isometry().rotation;
+            let want = KukaPose::from_array(intended).to_isometry().rotation;
+            let angle = applied.angle_to(&want).to_degrees();
+            if angle > worst.0 {
+                worst = (angle, i);
+            }
+        }
+        if worst.0 > req.tolerance {
+            warnings.push(format!(
+                "with the lin program the angle corrections are differences of the KUKA angles; the \
+                 controller applies them as a rotation, which misses the planned orientation by up to \
+                 {:.4}° (line {}): use --program spline for orientation corrections on this seam",
+                worst.0,
+                path.line_of(worst.1)
+            ));
+        }
     }
 
     let w = req.wrench.wrench;
     let plan = Plan {
         format: FORMAT.into(),
         version: VERSION,
+        program,
         parametrisation,
-        nominal,
         axes,
         inputs: PlanInputs {
             robot: req.robot_info.clone(),
             poses: PosesInfo {
                 source: path.source.clone(),
-                count: path.poses.len(),
+                count: n,
                 sha256: path.sha256.clone(),
             },
             wrench: WrenchInfo {
@@ -359,8 +751,10 @@ pub fn build_plan(req: &PlanRequest<'_>) -> Result<PlanOutcome, PlanError> {
         plan,
         analyses,
         u,
+        s,
         cad,
         planned,
+        fitted,
         warnings,
     })
 }
@@ -369,19 +763,32 @@ impl Plan {
     /// A short table: axis, order, max and RMS fit error, compensation and correction ranges.
     pub fn summary_table(&self) -> String {
         let mut s = String::new();
+        let (c0, c1) = self.parametrisation.span();
+        let program = match &self.program {
+            Program::Lin { .. } => "the lin program (a straight line)".to_string(),
+            Program::Spline { closed, points } => format!(
+                "a {}spline program through the {} poses",
+                if *closed { "closed " } else { "" },
+                points.len()
+            ),
+        };
+        let segments = self.axes.values().next().map_or(0, |a| a.segments.len());
         s.push_str(&format!(
-            "plan of {} poses from {} ({}), parametrised by x from {:.3} to {:.3} mm\n",
+            "plan of {} poses from {} ({}), {program}, parametrised by {} from {:.3} to {:.3} mm{}\n",
             self.inputs.poses.count,
             self.inputs.poses.source,
             self.inputs.robot.name,
             match self.parametrisation {
-                Parametrisation::ByX { x0, .. } => x0,
-                _ => f64::NAN,
+                Parametrisation::ByX { .. } => "x",
+                _ => "arc length",
             },
-            match self.parametrisation {
-                Parametrisation::ByX { x1, .. } => x1,
-                _ => f64::NAN,
-            },
+            c0,
+            c1,
+            if segments > 0 {
+                format!(" in {segments} segment{}", if segments == 1 { "" } else { "s" })
+            } else {
+                String::new()
+            }
         ));
         s.push_str(
             "axis  unit  order  max error   rms error   compensation range     correction range\n",

@@ -5,6 +5,7 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
+use crate::program::{Program, ProgramPath};
 use bezier::{BezierCurve, Parametrisation};
 use deflection::{Configuration, KukaPose, WrenchFrame};
 use serde::{Deserialize, Serialize};
@@ -13,55 +14,78 @@ use crate::axis::Axis;
 
 /// The value of the plan's `format` field.
 pub const FORMAT: &str = "fsw-rsi-plan";
-/// The plan format version this code writes and reads.
-pub const VERSION: u32 = 1;
+/// The plan format version this code writes.
+pub const VERSION: u32 = 2;
+/// The plan format versions this code reads (version 1: `nominal` line, parametrisation by x).
+pub const READ_VERSIONS: [u32; 2] = [1, 2];
 
-/// A planned FSW path: for each planned axis a Bézier curve in u, the parametrisation that maps
-/// the robot's x to u, and the nominal path the robot program runs (so that the real-time
-/// correction is P_ext(x) = curve(u(x)) - nominal(u(x))).
+/// A planned FSW path: the robot program's path, how the parameter relates to the robot's
+/// position, and for each planned axis its Bézier curve(s).
+///
+/// - `program` `lin` (the paper): the curves are the planned path's absolute coordinates (CAD
+///   plus compensation, as in the paper's Table 2) and the real-time correction is
+///   P_ext = curve - line, per axis (angles as differences of the KUKA angles).
+/// - `program` `spline`: the program follows the seam, so the curves are the correction itself
+///   (the compensation, orientations as rotations in the controller's convention, see
+///   [`crate::correction`]).
+/// - `parametrisation` `x` (paper Eq. 8): one curve per axis in `control_points`, u from the
+///   reported x; `arc-length`: `segments` per axis, functions of the arc length s along the
+///   program path, joined with C¹ continuity, s from the projection of the reported position
+///   onto the program path ([`crate::track::PathTracker`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Plan {
     /// Always [`FORMAT`].
     pub format: String,
-    /// Always [`VERSION`].
+    /// [`VERSION`] (a version-1 file is converted when loaded).
     pub version: u32,
-    /// How u relates to the robot's position (paper Eq. 8: by x).
+    /// The path the robot program runs.
+    pub program: Program,
+    /// How u relates to the robot's position: by x (paper Eq. 8) or by arc length.
     pub parametrisation: Parametrisation,
-    /// The nominal path programmed on the controller.
-    pub nominal: Nominal,
     /// The fitted axes.
     pub axes: BTreeMap<Axis, AxisPlan>,
     /// What the plan was made from.
     pub inputs: PlanInputs,
 }
 
-/// The nominal path of the robot program (base frame; mm, degrees).
+/// The nominal path of a version-1 plan: the straight line of the paper.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", deny_unknown_fields)]
-pub enum Nominal {
-    /// A straight LIN motion from the first to the last CAD pose, linear in u (as in the
-    /// paper). Angles are unwrapped along the path, so they may lie outside (-180°, 180°].
+enum NominalV1 {
     #[serde(rename = "line")]
-    Line {
-        /// The pose at u = 0.
-        start: KukaPose,
-        /// The pose at u = 1.
-        end: KukaPose,
-    },
+    Line { start: KukaPose, end: KukaPose },
 }
 
-impl Nominal {
-    /// The nominal value of `axis` at `u` (mm or degrees).
-    #[inline]
-    pub fn at(&self, axis: Axis, u: f64) -> f64 {
-        match self {
-            Nominal::Line { start, end } => {
-                let (s, e) = (start.to_array()[axis.index()], end.to_array()[axis.index()]);
-                s + u * (e - s)
-            }
+/// A version-1 plan file, as written before the program path existed.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PlanV1 {
+    format: String,
+    version: u32,
+    parametrisation: Parametrisation,
+    nominal: NominalV1,
+    axes: BTreeMap<Axis, AxisPlan>,
+    inputs: PlanInputs,
+}
+
+impl From<PlanV1> for Plan {
+    fn from(v1: PlanV1) -> Self {
+        let NominalV1::Line { start, end } = v1.nominal;
+        Plan {
+            format: v1.format,
+            version: VERSION,
+            program: Program::Lin { start, end },
+            parametrisation: v1.parametrisation,
+            axes: v1.axes,
+            inputs: v1.inputs,
         }
     }
+}
+
+#[derive(Deserialize)]
+struct VersionProbe {
+    version: Option<serde_json::Value>,
 }
 
 /// A closed range of values (mm or degrees).
@@ -87,21 +111,49 @@ impl Range {
 pub struct AxisPlan {
     /// "mm" or "deg".
     pub unit: String,
-    /// Order n of the Bézier curve (n + 1 control points).
+    /// Order n of the Bézier curve (n + 1 control points); with `segments`, the highest order
+    /// of a segment.
     pub order: usize,
-    /// Control points of the planned path's absolute coordinate (CAD plus compensation when
-    /// `compensated`), as in the paper's Table 2; mm or degrees.
+    /// Parametrisation by x: the control points of the curve in u. With the `lin` program they
+    /// are the planned path's absolute coordinate (CAD plus compensation when `compensated`),
+    /// as in the paper's Table 2; with `spline`, the correction. mm or degrees. Empty (and not
+    /// written) in an arc-length plan.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub control_points: Vec<f64>,
+    /// Parametrisation by arc length: consecutive segments covering [s0, s1] of the program
+    /// path, the same breaks for every axis, joined with C¹ continuity. Empty (and not written)
+    /// in a plan by x.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub segments: Vec<AxisSegment>,
     /// Largest |fit - planned| at the CAD poses, in `unit`.
     pub max_error: f64,
     /// RMS of fit - planned at the CAD poses, in `unit`.
     pub rms_error: f64,
     /// Whether the compensation of Eq. 6 was added to this axis.
     pub compensated: bool,
-    /// Range of the compensation added at the CAD poses (zero when not compensated).
+    /// Range of the compensation added at the CAD poses (zero when not compensated): mm; for
+    /// angles with the `lin` program the change of the KUKA angle (Eq. 6 with L_b), with
+    /// `spline` the KUKA angle of the compensation rotation (the controller's convention).
     pub compensation: Range,
-    /// Range of the real-time correction curve(u) - nominal(u), sampled densely over [0, 1].
+    /// Range of the real-time correction, sampled densely over the parameter's span.
     pub correction: Range,
+}
+
+/// One segment of an axis of an arc-length plan: a Bézier curve in u = (s - start) / (end -
+/// start).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AxisSegment {
+    /// Arc length at u = 0, mm.
+    pub start: f64,
+    /// Arc length at u = 1, mm.
+    pub end: f64,
+    /// Order n (n + 1 control points).
+    pub order: usize,
+    /// Control points (mm or degrees; see [`AxisPlan::control_points`] for what they are).
+    pub control_points: Vec<f64>,
+    /// Largest |fit - planned| at the CAD poses in the segment.
+    pub max_error: f64,
 }
 
 /// Where the robot model came from.
@@ -201,6 +253,29 @@ pub enum PlanFileError {
     },
 }
 
+/// A curve's control points are valid and `order` matches their number; `field` names the
+/// fields in errors.
+fn check_curve(
+    field: &dyn Fn(&str) -> String,
+    order: usize,
+    points: &[f64],
+) -> Result<(), (String, String)> {
+    if let Err(e) = BezierCurve::new(points.to_vec()) {
+        return Err((field("control_points"), e.to_string()));
+    }
+    if order + 1 != points.len() {
+        return Err((
+            field("order"),
+            format!(
+                "order {order} needs {} control points, found {}",
+                order + 1,
+                points.len()
+            ),
+        ));
+    }
+    Ok(())
+}
+
 impl Plan {
     /// Reads and validates a plan file.
     pub fn load(path: &Path) -> Result<Self, PlanFileError> {
@@ -212,12 +287,38 @@ impl Plan {
         Self::from_json_slice(&text, &source_name)
     }
 
-    /// Parses and validates plan JSON; `source_name` names it in errors.
+    /// Parses and validates plan JSON (version 2, or version 1, converted); `source_name`
+    /// names it in errors.
     pub fn from_json_slice(bytes: &[u8], source_name: &str) -> Result<Self, PlanFileError> {
-        let plan: Plan = serde_json::from_slice(bytes).map_err(|e| PlanFileError::Syntax {
+        let syntax = |e: serde_json::Error| PlanFileError::Syntax {
             source_name: source_name.to_string(),
             message: e.to_string(),
-        })?;
+        };
+        let invalid = |field: &str, problem: String| PlanFileError::Invalid {
+            source_name: source_name.to_string(),
+            field: field.to_string(),
+            problem,
+        };
+        let probe: VersionProbe = serde_json::from_slice(bytes).map_err(syntax)?;
+        let version = match probe.version {
+            None => return Err(invalid("version", "missing".into())),
+            Some(v) => match v.as_u64().and_then(|v| u32::try_from(v).ok()) {
+                Some(v) if READ_VERSIONS.contains(&v) => v,
+                _ => {
+                    return Err(invalid(
+                        "version",
+                        format!("this program reads versions 1 and 2, the file has {v}"),
+                    ));
+                }
+            },
+        };
+        let plan: Plan = if version == 1 {
+            serde_json::from_slice::<PlanV1>(bytes)
+                .map_err(syntax)?
+                .into()
+        } else {
+            serde_json::from_slice(bytes).map_err(syntax)?
+        };
         plan.validate()
             .map_err(|(field, problem)| PlanFileError::Invalid {
                 source_name: source_name.to_string(),
@@ -227,7 +328,8 @@ impl Plan {
         Ok(plan)
     }
 
-    /// Checks the invariants a loaded plan must satisfy.
+    /// Checks the invariants a loaded plan must satisfy: (field, problem) of the first that
+    /// does not hold.
     pub fn validate(&self) -> Result<(), (String, String)> {
         if self.format != FORMAT {
             return Err((
@@ -239,7 +341,7 @@ impl Plan {
             return Err((
                 "version".into(),
                 format!(
-                    "this program reads version {VERSION}, the file is version {}",
+                    "this program writes version {VERSION}, the plan is version {}",
                     self.version
                 ),
             ));
@@ -247,10 +349,38 @@ impl Plan {
         if self.axes.is_empty() {
             return Err(("axes".into(), "a plan needs at least one axis".into()));
         }
-        let Nominal::Line { start, end } = &self.nominal;
-        if !start.is_finite() || !end.is_finite() {
-            return Err(("nominal".into(), "start and end must be finite".into()));
-        }
+        let program = ProgramPath::new(&self.program).map_err(|e| {
+            let field = match &self.program {
+                Program::Lin { .. } => "program".to_string(),
+                Program::Spline { .. } => "program.points".to_string(),
+            };
+            (field, e.to_string())
+        })?;
+        let by_x = match self.parametrisation {
+            Parametrisation::ByX { .. } if matches!(self.program, Program::Spline { .. }) => {
+                return Err((
+                    "parametrisation".into(),
+                    "a spline program is parametrised by arc length, not by x".into(),
+                ));
+            }
+            Parametrisation::ByX { .. } => true,
+            Parametrisation::ArcLength { s0, s1, .. } => {
+                let l = program.length_mm();
+                if s0 != 0.0 || (s1 - l).abs() > 1e-6 * l.max(1.0) {
+                    return Err((
+                        "parametrisation".into(),
+                        format!(
+                            "an arc-length plan spans the program path, 0 to {l} mm, found {s0} to {s1}"
+                        ),
+                    ));
+                }
+                false
+            }
+            _ => {
+                return Err(("parametrisation".into(), "unknown kind".into()));
+            }
+        };
+        let mut breaks: Option<Vec<(f64, f64)>> = None;
         for (axis, a) in &self.axes {
             let f = |n: &str| format!("axes.{axis}.{n}");
             if a.unit != axis.unit() {
@@ -259,19 +389,86 @@ impl Plan {
                     format!("expected \"{}\", found \"{}\"", axis.unit(), a.unit),
                 ));
             }
-            if let Err(e) = BezierCurve::new(a.control_points.clone()) {
-                return Err((f("control_points"), e.to_string()));
-            }
-            if a.order + 1 != a.control_points.len() {
-                return Err((
-                    f("order"),
-                    format!(
-                        "order {} needs {} control points, found {}",
-                        a.order,
-                        a.order + 1,
-                        a.control_points.len()
-                    ),
-                ));
+            if by_x {
+                if !a.segments.is_empty() {
+                    return Err((
+                        f("segments"),
+                        "a plan by x has one curve per axis, in control_points".into(),
+                    ));
+                }
+                check_curve(&f, a.order, &a.control_points)?;
+            } else {
+                if !a.control_points.is_empty() {
+                    return Err((
+                        f("control_points"),
+                        "an arc-length plan has its curves in segments".into(),
+                    ));
+                }
+                if a.segments.is_empty() {
+                    return Err((
+                        f("segments"),
+                        "an arc-length plan needs at least one segment".into(),
+                    ));
+                }
+                let (s0, s1) = self.parametrisation.span();
+                let mut at = s0;
+                let mut top = 0;
+                for (k, seg) in a.segments.iter().enumerate() {
+                    let g = |n: &str| format!("axes.{axis}.segments[{k}].{n}");
+                    if seg.start != at {
+                        return Err((
+                            g("start"),
+                            format!(
+                                "expected {at} (the end of the segment before), found {}",
+                                seg.start
+                            ),
+                        ));
+                    }
+                    if !(seg.end.is_finite() && seg.end > seg.start) {
+                        return Err((
+                            g("end"),
+                            format!(
+                                "must be a finite number > start {}, found {}",
+                                seg.start, seg.end
+                            ),
+                        ));
+                    }
+                    check_curve(&g, seg.order, &seg.control_points)?;
+                    if !(seg.max_error.is_finite() && seg.max_error >= 0.0) {
+                        return Err((
+                            g("max_error"),
+                            format!("must be a finite number >= 0, found {}", seg.max_error),
+                        ));
+                    }
+                    top = top.max(seg.order);
+                    at = seg.end;
+                }
+                if (at - s1).abs() > 1e-6 * s1.abs().max(1.0) {
+                    return Err((
+                        f("segments"),
+                        format!("the segments end at {at} mm, the parametrisation at {s1} mm"),
+                    ));
+                }
+                if a.order != top {
+                    return Err((
+                        f("order"),
+                        format!(
+                            "expected {top}, the highest order of the segments, found {}",
+                            a.order
+                        ),
+                    ));
+                }
+                let these: Vec<(f64, f64)> = a.segments.iter().map(|g| (g.start, g.end)).collect();
+                match &breaks {
+                    None => breaks = Some(these),
+                    Some(b) if *b != these => {
+                        return Err((
+                            f("segments"),
+                            "every axis must have the same segment breaks".into(),
+                        ));
+                    }
+                    Some(_) => {}
+                }
             }
             for (n, v) in [("max_error", a.max_error), ("rms_error", a.rms_error)] {
                 if !(v.is_finite() && v >= 0.0) {

@@ -7,16 +7,25 @@
 
 pub mod axis;
 pub mod build;
+pub mod correction;
 pub mod deflect;
 pub mod eval;
 pub mod file;
 pub mod format;
+pub mod krl;
 pub mod poses;
+pub mod program;
+pub mod segments;
+pub mod track;
 
 pub use axis::Axis;
 pub use build::{
-    PlanError, PlanOutcome, PlanRequest, analyse_path, build_plan, load_robot, paper_plan,
+    ParamKind, PlanError, PlanOutcome, PlanRequest, ProgramKind, analyse_path, build_plan,
+    load_robot, paper_plan,
 };
+pub use correction::apply_correction;
 pub use eval::{Correction, PlanEvaluator};
 pub use format::{OrderChoice, Plan, PlanFileError};
 pub use poses::{PosePath, PosesError};
+pub use program::{Program, ProgramPath};
+pub use track::{PathTracker, TrackFlags, Tracked, TrackerConfig};

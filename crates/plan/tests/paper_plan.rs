@@ -120,7 +120,8 @@ fn plan_json_round_trips_and_bad_files_are_named() {
     assert!(v["axes"]["y"]["control_points"].is_array());
     assert!(v["axes"]["b"]["max_error"].is_number());
 
-    let bad = json.replacen("\"version\": 1", "\"version\": 7", 1);
+    let bad = json.replacen("\"version\": 2", "\"version\": 7", 1);
+    assert_ne!(bad, json);
     let e = plan::Plan::from_json_slice(bad.as_bytes(), "p.json")
         .unwrap_err()
         .to_string();
@@ -134,4 +135,36 @@ fn plan_json_round_trips_and_bad_files_are_named() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("p.json") && e.contains("line 1"), "{e}");
+}
+
+/// A version-1 plan file written before the program path existed (copied from the faults
+/// crate's test data, made by `fsw-rsi plan -o` at the time) still loads, as a lin program by
+/// x, and gives the corrections of the same plan made now.
+#[test]
+fn a_version_1_plan_file_loads_and_corrects_as_before() {
+    let file = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/plan-v1-paper.json");
+    let text = std::fs::read_to_string(file).unwrap();
+    assert!(text.contains("\"version\": 1") && text.contains("\"nominal\""));
+    let old = plan::Plan::load(std::path::Path::new(file)).unwrap();
+    assert_eq!(old.version, plan::format::VERSION);
+    assert_eq!(old.program.kind(), "lin");
+    let path = PosePath::paper();
+    let (robot, info) = load_robot(None).unwrap();
+    let now = build_plan(&PlanRequest::paper(&path, &robot, info))
+        .unwrap()
+        .plan;
+    let (a, b) = (PlanEvaluator::new(&old), PlanEvaluator::new(&now));
+    assert_eq!(a.axes().collect::<Vec<_>>(), b.axes().collect::<Vec<_>>());
+    for k in 0..=200 {
+        let x = 1522.5 - 745.271 * f64::from(k) / 200.0;
+        let (ca, cb) = (a.correction_at_x(x), b.correction_at_x(x));
+        for i in 0..6 {
+            assert!((ca.values[i] - cb.values[i]).abs() < 1e-9, "x {x} axis {i}");
+        }
+    }
+    // Saved again, it is a version-2 file that reads back equal.
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("v2.json");
+    old.save(&out).unwrap();
+    assert_eq!(plan::Plan::load(&out).unwrap(), old);
 }

@@ -1,0 +1,347 @@
+//! The controller side of a plan: the KRL program whose motion is the plan's program path, and
+//! the POSCORR limits the RSI context needs for the plan's corrections.
+//!
+//! The program is a KUKA KRL `.src` module: a PTP approach above the first pose, a LIN to the
+//! first pose (where the plunge under force control belongs), then the weld at the travel speed
+//! (`$VEL.CP`): with the `spline` program one SPLINE block with an SPL point at every further
+//! CAD pose, with `lin` one LIN to the last pose. Positions in mm and angles in degrees, base
+//! frame (`$BASE` = the robot base). The RSI calls and the tool and base settings are written as
+//! comments to adapt to the cell. KUKA's own spline through the SPL points is not guaranteed to
+//! equal the plan's spline between the points (both pass through them); the server's projection
+//! reports the difference per cycle as its residual.
+
+use std::io::Write;
+
+use deflection::Configuration;
+use deflection::pose::wrap_deg;
+use deflection::{Elbow, Joints, Shoulder, Wrist};
+
+use crate::axis::Axis;
+use crate::correction::correction_rotation;
+use crate::eval::PlanEvaluator;
+use crate::format::Plan;
+use crate::program::Program;
+
+/// Margin added to the largest correction of a length axis for its POSCORR limit, mm.
+pub const POSCORR_MARGIN_MM: f64 = 1.0;
+/// Margin added to the largest correction of an angle axis (and the rotation angle), degrees.
+pub const POSCORR_MARGIN_DEG: f64 = 0.1;
+/// Samples of the plan parameter for the limits.
+const LIMIT_SAMPLES: usize = 10_001;
+
+/// The correction limits a plan needs in the RSI context (POSCORR and POSCORRMON).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PoscorrLimits {
+    /// Per axis (x, y, z in mm; A, B, C in degrees): the largest |correction| over the plan
+    /// plus the margin; 0 for an axis the plan does not correct. POSCORR's LowerLim = -limit,
+    /// UpperLim = +limit for X, Y, Z.
+    pub axes: [f64; 6],
+    /// The largest |(X, Y, Z)| of the correction plus the margin, mm (POSCORRMON MaxTrans).
+    pub max_trans_mm: f64,
+    /// The largest rotation angle of Rz(A)·Ry(B)·Rx(C) plus the margin, degrees (POSCORR and
+    /// POSCORRMON MaxRotAngle); 0 when no angle is corrected.
+    pub max_rot_deg: f64,
+}
+
+/// The limits of a plan, sampled at [`LIMIT_SAMPLES`] values of its parameter.
+pub fn poscorr_limits(plan: &Plan, margin_mm: f64, margin_deg: f64) -> PoscorrLimits {
+    let eval = PlanEvaluator::new(plan);
+    let planned: Vec<Axis> = eval.axes().collect();
+    let mut axes = [0.0_f64; 6];
+    let (mut trans, mut rot) = (0.0_f64, 0.0_f64);
+    for k in 0..LIMIT_SAMPLES {
+        let c = eval
+            .correction_at_u(k as f64 / (LIMIT_SAMPLES - 1) as f64)
+            .values;
+        for a in &planned {
+            axes[a.index()] = axes[a.index()].max(c[a.index()].abs());
+        }
+        trans = trans.max((c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt());
+        rot = rot.max(correction_rotation(&c).angle().to_degrees());
+    }
+    for a in &planned {
+        axes[a.index()] += if a.is_angle() { margin_deg } else { margin_mm };
+    }
+    let any_angle = planned.iter().any(|a| a.is_angle());
+    PoscorrLimits {
+        axes,
+        max_trans_mm: trans + margin_mm,
+        max_rot_deg: if any_angle { rot + margin_deg } else { 0.0 },
+    }
+}
+
+impl PoscorrLimits {
+    /// Lines for a report: one per axis and the two monitor values.
+    pub fn lines(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        for a in Axis::ALL {
+            let v = self.axes[a.index()];
+            out.push(format!(
+                "{:<2} ±{v:.3} {}",
+                a.attribute(),
+                if a.is_angle() { "deg" } else { "mm" }
+            ));
+        }
+        out.push(format!(
+            "POSCORRMON MaxTrans {:.3} mm, MaxRotAngle {:.3} deg",
+            self.max_trans_mm, self.max_rot_deg
+        ));
+        out
+    }
+}
+
+/// KUKA's Status of a configuration: bit 0 the shoulder (0 front/basic area, 1 back/overhead),
+/// bit 1 the elbow (1 elbow up: A3 ≥ atan2(D4, L34)), bit 2 the wrist (0 for A5 > 0).
+pub fn kuka_status(cfg: Configuration) -> u8 {
+    u8::from(cfg.shoulder == Shoulder::Back)
+        | u8::from(cfg.elbow == Elbow::Up) << 1
+        | u8::from(cfg.wrist == Wrist::Negative) << 2
+}
+
+/// KUKA's Turn of joint values: bit i set when axis i + 1 is negative.
+pub fn kuka_turn(q: &Joints) -> u8 {
+    (0..6).fold(0, |t, i| t | (u8::from(q[i] < 0.0) << i))
+}
+
+/// What the KRL program needs beyond the plan.
+#[derive(Debug, Clone)]
+pub struct KrlOptions {
+    /// The module's name (DEF name), a KRL identifier.
+    pub name: String,
+    /// Travel speed along the seam, mm/min (paper: 300).
+    pub speed_mm_per_min: f64,
+    /// Configuration and joint values at the first pose (Status and Turn of the approach).
+    pub configuration: Configuration,
+    /// Joint values at the first pose, radians.
+    pub first_joints: Joints,
+    /// The tool's TCP on the flange, mm (for the $TOOL hint).
+    pub tool_mm: [f64; 3],
+    /// Height of the approach above the first pose along the tool axis, mm.
+    pub approach_mm: f64,
+}
+
+/// A KRL identifier from a file stem: letters, digits and `_`, starting with a letter, at most
+/// 24 characters.
+pub fn krl_name(stem: &str) -> String {
+    let mut s: String = stem
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
+        .collect();
+    if !s.starts_with(|c: char| c.is_ascii_alphabetic()) {
+        s.insert_str(0, "fsw_");
+    }
+    s.truncate(24);
+    s
+}
+
+/// The pose `mm` back along its tool axis (away from the workpiece).
+fn backed_off(p: [f64; 6], mm: f64) -> [f64; 6] {
+    let r = deflection::KukaPose::from_array(p)
+        .to_isometry()
+        .rotation
+        .to_rotation_matrix();
+    let axis = r.matrix().column(2);
+    let mut out = p;
+    for k in 0..3 {
+        out[k] -= axis[k] * mm;
+    }
+    out
+}
+
+fn e6pos(p: &[f64; 6]) -> String {
+    format!(
+        "{{X {:.4}, Y {:.4}, Z {:.4}, A {:.4}, B {:.4}, C {:.4}}}",
+        p[0],
+        p[1],
+        p[2],
+        wrap_deg(p[3]),
+        wrap_deg(p[4]),
+        wrap_deg(p[5])
+    )
+}
+
+/// Writes the KRL program of a plan (module documentation).
+pub fn write_krl(w: &mut dyn Write, plan: &Plan, opts: &KrlOptions) -> std::io::Result<()> {
+    let points: Vec<[f64; 6]> = match &plan.program {
+        Program::Lin { start, end } => vec![start.to_array(), end.to_array()],
+        Program::Spline { points, .. } => points.clone(),
+    };
+    let limits = poscorr_limits(plan, POSCORR_MARGIN_MM, POSCORR_MARGIN_DEG);
+    let first = points[0];
+    let above = backed_off(first, opts.approach_mm);
+    writeln!(w, "&ACCESS RVP")?;
+    writeln!(w, "&REL 1")?;
+    writeln!(w, "DEF {}()", opts.name)?;
+    writeln!(
+        w,
+        "  ; Friction stir weld with fsw-rsi corrections, written by `fsw-rsi plan --krl`."
+    )?;
+    writeln!(
+        w,
+        "  ; Seam: {} ({} poses, SHA-256 {}).",
+        plan.inputs.poses.source, plan.inputs.poses.count, plan.inputs.poses.sha256
+    )?;
+    match &plan.program {
+        Program::Lin { .. } => writeln!(
+            w,
+            "  ; Program path: LIN from the first to the last CAD pose (RSI carries the seam's shape)."
+        )?,
+        Program::Spline { closed, points } => writeln!(
+            w,
+            "  ; Program path: SPLINE through the {} CAD poses{} (RSI carries the compensation).",
+            points.len(),
+            if *closed { ", a closed seam" } else { "" }
+        )?,
+    }
+    writeln!(w, "  ; Plan SHA-256 {}.", plan.sha256())?;
+    writeln!(
+        w,
+        "  ; Units mm and degrees, base frame = robot base. Before running, set (hints):"
+    )?;
+    writeln!(w, "  ;   BAS(#INITMOV, 0)")?;
+    writeln!(
+        w,
+        "  ;   $TOOL = TOOL_DATA[1]  ; the FSW tool: X {:.1}, Y {:.1}, Z {:.1} mm, A 0, B 0, C 0",
+        opts.tool_mm[0], opts.tool_mm[1], opts.tool_mm[2]
+    )?;
+    writeln!(
+        w,
+        "  ;   $BASE = $NULLFRAME    ; the plan's base frame is the robot base ($ROBROOT)"
+    )?;
+    writeln!(
+        w,
+        "  ; RSI context: POSCORR in BASE (RefCorrSys Base), absolute mode; limits for this plan"
+    )?;
+    writeln!(w, "  ; (largest |correction| plus margin):")?;
+    for l in limits.lines() {
+        writeln!(w, "  ;   {l}")?;
+    }
+    writeln!(w, "  DECL INT ret")?;
+    writeln!(w, "  DECL INT contid")?;
+    writeln!(w)?;
+    writeln!(
+        w,
+        "  ; Approach {:.0} mm above the first pose (configuration {}).",
+        opts.approach_mm, opts.configuration
+    )?;
+    let e = e6pos(&above);
+    writeln!(
+        w,
+        "  PTP {}, S 'B{:03b}', T 'B{:06b}'}}",
+        &e[..e.len() - 1],
+        kuka_status(opts.configuration),
+        kuka_turn(&opts.first_joints)
+    )?;
+    writeln!(w, "  ; ret = RSI_CREATE(\"fsw_rsi\", contid, TRUE)")?;
+    writeln!(w, "  ; IF (ret <> RSIOK) THEN")?;
+    writeln!(w, "  ;   HALT")?;
+    writeln!(w, "  ; ENDIF")?;
+    writeln!(w, "  ; ret = RSI_ON(#ABSOLUTE)")?;
+    writeln!(w, "  ; IF (ret <> RSIOK) THEN")?;
+    writeln!(w, "  ;   HALT")?;
+    writeln!(w, "  ; ENDIF")?;
+    writeln!(w, "  $VEL.CP = 0.2   ; m/s, to the first pose")?;
+    writeln!(w, "  LIN {}", e6pos(&first))?;
+    writeln!(
+        w,
+        "  ; Plunge under force control here (600 N, 2000 N, 8000 N), then weld."
+    )?;
+    writeln!(
+        w,
+        "  $VEL.CP = {:.6}   ; m/s = {} mm/min",
+        opts.speed_mm_per_min / 60_000.0,
+        opts.speed_mm_per_min
+    )?;
+    match &plan.program {
+        Program::Lin { .. } => writeln!(w, "  LIN {}", e6pos(&points[1]))?,
+        Program::Spline { .. } => {
+            writeln!(w, "  SPLINE")?;
+            for p in &points[1..] {
+                writeln!(w, "    SPL {}", e6pos(p))?;
+            }
+            writeln!(w, "  ENDSPLINE")?;
+        }
+    }
+    writeln!(w, "  ; ret = RSI_OFF()")?;
+    writeln!(w, "  ; IF (ret <> RSIOK) THEN")?;
+    writeln!(w, "  ;   HALT")?;
+    writeln!(w, "  ; ENDIF")?;
+    writeln!(w, "  $VEL.CP = 0.2")?;
+    let retract = backed_off(points[points.len() - 1], opts.approach_mm);
+    writeln!(w, "  LIN {}   ; retract", e6pos(&retract))?;
+    writeln!(w, "END")?;
+    Ok(())
+}
+
+/// Why a KRL text could not be read back.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("line {line}: {problem}")]
+pub struct KrlReadError {
+    /// Line, 1-based.
+    pub line: usize,
+    /// What is wrong.
+    pub problem: String,
+}
+
+/// One motion of a KRL program: the instruction (`PTP`, `LIN`, `SPL`) and its X..C.
+#[derive(Debug, Clone, PartialEq)]
+pub struct KrlMotion {
+    /// `PTP`, `LIN` or `SPL`.
+    pub instruction: String,
+    /// X, Y, Z (mm), A, B, C (degrees).
+    pub pose: [f64; 6],
+    /// Line, 1-based.
+    pub line: usize,
+}
+
+/// The motions of a KRL program with an inline E6POS aggregate (`LIN {X 1, Y 2, ...}`),
+/// comments (`;`) ignored.
+pub fn read_krl_motions(text: &str) -> Result<Vec<KrlMotion>, KrlReadError> {
+    let mut out = Vec::new();
+    for (i, raw) in text.lines().enumerate() {
+        let line = i + 1;
+        let code = raw.split(';').next().unwrap_or("").trim();
+        let Some((instruction, rest)) = code.split_once(char::is_whitespace) else {
+            continue;
+        };
+        let instruction = instruction.to_ascii_uppercase();
+        if !matches!(instruction.as_str(), "PTP" | "LIN" | "SPL") {
+            continue;
+        }
+        let err = |problem: String| KrlReadError { line, problem };
+        let body = rest
+            .trim()
+            .strip_prefix('{')
+            .and_then(|r| r.split_once('}'))
+            .map(|(b, _)| b)
+            .ok_or_else(|| err("expected an aggregate {X .., Y .., ...}".into()))?;
+        let mut pose = [f64::NAN; 6];
+        for field in body.split(',') {
+            let mut it = field.split_whitespace();
+            let (Some(name), Some(value)) = (it.next(), it.next()) else {
+                return Err(err(format!("field `{}` is not `NAME VALUE`", field.trim())));
+            };
+            let k = match name.to_ascii_uppercase().as_str() {
+                "X" => 0,
+                "Y" => 1,
+                "Z" => 2,
+                "A" => 3,
+                "B" => 4,
+                "C" => 5,
+                _ => continue,
+            };
+            pose[k] = value
+                .parse()
+                .map_err(|_| err(format!("{name} `{value}` is not a number")))?;
+        }
+        if pose.iter().any(|v| v.is_nan()) {
+            return Err(err("the aggregate needs X, Y, Z, A, B and C".into()));
+        }
+        out.push(KrlMotion {
+            instruction,
+            pose,
+            line,
+        });
+    }
+    Ok(out)
+}
