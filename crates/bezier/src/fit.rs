@@ -330,8 +330,9 @@ pub fn fit_with_ends(
 
 /// [`fit_to_tolerance`] with end conditions: orders from `max(options.min_order,
 /// ends.min_order())` up, the first that meets the tolerance, else
-/// [`FitError::ToleranceNotMet`] with the best one. An order stops being tried when it would
-/// have more free control points than samples.
+/// [`FitError::ToleranceNotMet`] with the best one (its `max_order` the highest order tried).
+/// The escalation stops before an order with more free control points than samples, and at the
+/// first order above the lowest that the samples do not determine (rank deficient).
 pub fn fit_to_tolerance_with_ends(
     u: &[f64],
     values: &[f64],
@@ -358,8 +359,15 @@ pub fn fit_to_tolerance_with_ends(
     if best.max_error <= options.tolerance {
         return Ok(best);
     }
+    let mut tried = min_order;
     for order in min_order + 1..=top {
-        let candidate = fit_checked_with(u, values, order, ends)?;
+        let candidate = match fit_checked_with(u, values, order, ends) {
+            Ok(c) => c,
+            // The samples do not determine this order (nor a higher one): stop here.
+            Err(FitError::RankDeficient { .. } | FitError::Numerical { .. }) => break,
+            Err(e) => return Err(e),
+        };
+        tried = order;
         if candidate.max_error <= options.tolerance {
             return Ok(candidate);
         }
@@ -369,7 +377,7 @@ pub fn fit_to_tolerance_with_ends(
     }
     Err(FitError::ToleranceNotMet {
         tolerance: options.tolerance,
-        max_order: top,
+        max_order: tried,
         best_max_error: best.max_error,
         best: Box::new(best),
     })

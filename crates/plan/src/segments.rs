@@ -3,11 +3,12 @@
 //!
 //! The whole seam is tried first as one segment. A segment whose axes do not all meet the
 //! tolerance by [`SPLIT_ORDER`] is split at the sample nearest the middle of its arc length,
-//! and the halves are fitted again; a segment too short to split escalates up to the maximum
-//! order instead. At a break, every axis's value and slope (per mm of s) are those of a local
-//! least-squares cubic through the [`JOIN_HALF_WINDOW`] samples on each side, and both
-//! neighbouring segments are fitted with them fixed ([`bezier::fit_with_ends`]), so the
-//! correction is C¹ in s.
+//! and the halves are fitted again; a segment of two samples cannot be split and escalates up to
+//! the maximum order instead. A break is at a sample: every axis's value there is the sample's,
+//! its slope (per mm of s) that of a local least-squares cubic through the [`JOIN_HALF_WINDOW`]
+//! samples on each side, and both neighbouring segments are fitted with them fixed
+//! ([`bezier::fit_with_ends`]), so the correction is C¹ in s. Since the segments pass exactly
+//! through their break samples, splitting always ends with the tolerance met.
 
 use bezier::{
     BezierCurve, EndCondition, EndConditions, Fit, FitError, FitOptions, fit,
@@ -16,8 +17,6 @@ use bezier::{
 
 /// A segment whose axes need more than this order is split (when it has samples enough).
 pub const SPLIT_ORDER: usize = 8;
-/// A segment is split only if both halves keep at least this many samples.
-pub const MIN_SEGMENT_SAMPLES: usize = 12;
 /// Samples on each side of a break used to estimate the value and slope there.
 pub const JOIN_HALF_WINDOW: usize = 4;
 
@@ -60,7 +59,7 @@ pub enum SegmentError {
     },
 }
 
-/// The value and slope (per mm) of `values` at sample `k`, from a local cubic.
+/// The value (the sample's) and slope (per mm, from a local cubic) of `values` at sample `k`.
 fn join_condition(s: &[f64], values: &[f64], k: usize) -> Result<(f64, f64), FitError> {
     let lo = k.saturating_sub(JOIN_HALF_WINDOW);
     let hi = (k + JOIN_HALF_WINDOW).min(s.len() - 1);
@@ -71,8 +70,8 @@ fn join_condition(s: &[f64], values: &[f64], k: usize) -> Result<(f64, f64), Fit
         .collect();
     let order = 3.min(hi - lo);
     let f = fit(&u, &values[lo..=hi], order)?;
-    let (v, d) = f.curve.eval_with_derivative((s[k] - s_lo) / (s_hi - s_lo));
-    Ok((v, d / (s_hi - s_lo)))
+    let (_, d) = f.curve.eval_with_derivative((s[k] - s_lo) / (s_hi - s_lo));
+    Ok((values[k], d / (s_hi - s_lo)))
 }
 
 struct Job {
@@ -116,7 +115,7 @@ pub fn fit_segments(
                 derivative: c[axis].1 * span,
             }),
         };
-        let splittable = b - a >= 2 * MIN_SEGMENT_SAMPLES;
+        let splittable = b - a >= 2;
         let err = |axis: usize, error: FitError| SegmentError::Fit {
             axis,
             start: s0,
@@ -178,10 +177,9 @@ pub fn fit_segments(
             ));
             continue;
         }
-        // Split at the sample nearest the middle of the arc length, both halves long enough.
+        // Split at the sample nearest the middle of the arc length (an inner sample).
         let mid = 0.5 * (s0 + s1);
-        let k = (a + s[a..=b].partition_point(|&v| v < mid))
-            .clamp(a + MIN_SEGMENT_SAMPLES, b - MIN_SEGMENT_SAMPLES);
+        let k = (a + s[a..=b].partition_point(|&v| v < mid)).clamp(a + 1, b - 1);
         let join: Vec<(f64, f64)> = values
             .iter()
             .enumerate()
