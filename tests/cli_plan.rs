@@ -203,3 +203,244 @@ fn bad_input_names_the_line_and_leaves_no_output() {
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("/nonexistent.csv"));
 }
+
+const SEAMS: [&str; 4] = [
+    "circle.csv",
+    "line-y.csv",
+    "s-curve.csv",
+    "cylinder-sine.csv",
+];
+
+fn seam_file(name: &str) -> String {
+    format!("{}/data/seams/{name}", env!("CARGO_MANIFEST_DIR"))
+}
+
+/// The CSV's poses, read here (not by the planner's reader): x, y, z, A, B, C per data line.
+fn csv_poses(file: &str) -> Vec<[f64; 6]> {
+    std::fs::read_to_string(file)
+        .unwrap()
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.starts_with('x'))
+        .map(|l| {
+            let v: Vec<f64> = l.split(',').map(|f| f.parse().unwrap()).collect();
+            [v[0], v[1], v[2], v[3], v[4], v[5]]
+        })
+        .collect()
+}
+
+/// The poses of the motion lines of a KRL program (`LIN {X .., ...}`, `SPL {...}`), comments
+/// skipped, read here independently of the writer.
+fn krl_points(text: &str) -> Vec<(String, [f64; 6])> {
+    let mut out = Vec::new();
+    for line in text.lines() {
+        let code = line.split(';').next().unwrap().trim();
+        let Some((kw, rest)) = code.split_once(' ') else {
+            continue;
+        };
+        if !["PTP", "LIN", "SPL"].contains(&kw) {
+            continue;
+        }
+        let body = rest.trim().trim_start_matches('{');
+        let body = &body[..body.find('}').unwrap()];
+        let mut v = [f64::NAN; 6];
+        for field in body.split(',') {
+            let mut it = field.split_whitespace();
+            let (name, value) = (it.next().unwrap(), it.next().unwrap());
+            if let Some(i) = ["X", "Y", "Z", "A", "B", "C"]
+                .iter()
+                .position(|n| *n == name)
+            {
+                v[i] = value.parse().unwrap();
+            }
+        }
+        out.push((kw.to_string(), v));
+    }
+    out
+}
+
+fn angle_diff(a: f64, b: f64) -> f64 {
+    let d = (a - b).rem_euclid(360.0);
+    d.min(360.0 - d)
+}
+
+/// Issue 13's acceptance: the planner succeeds on each test seam with its defaults (spline
+/// program, arc length); with the spline program the largest |correction| on every axis is at
+/// most the largest |compensation| plus 0.5 mm (0.05°).
+#[test]
+fn plan_succeeds_on_every_test_seam_and_the_spline_correction_is_the_compensation() {
+    let dir = tempfile::tempdir().unwrap();
+    for name in SEAMS {
+        let file = seam_file(name);
+        let o = run(&["plan", "--poses", &file]);
+        assert!(
+            o.status.success(),
+            "{name}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let out = dir.path().join(format!("{name}.json"));
+        let o = run(&[
+            "plan",
+            "--poses",
+            &file,
+            "--program",
+            "spline",
+            "--axes",
+            "x,y,z,a,b,c",
+            "--frame",
+            "seam",
+            "-o",
+            out.to_str().unwrap(),
+        ]);
+        assert!(
+            o.status.success(),
+            "{name}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let plan: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+        assert_eq!(plan["version"], 2);
+        assert_eq!(plan["program"]["kind"], "spline");
+        assert_eq!(plan["parametrisation"]["kind"], "arc-length");
+        assert_eq!(
+            plan["program"]["closed"],
+            name == "circle.csv",
+            "{name} closed"
+        );
+        for axis in ["x", "y", "z", "a", "b", "c"] {
+            let a = &plan["axes"][axis];
+            let max_abs = |r: &serde_json::Value| {
+                r["min"]
+                    .as_f64()
+                    .unwrap()
+                    .abs()
+                    .max(r["max"].as_f64().unwrap().abs())
+            };
+            let (corr, comp) = (max_abs(&a["correction"]), max_abs(&a["compensation"]));
+            let margin = if "abc".contains(axis) { 0.05 } else { 0.5 };
+            assert!(
+                corr <= comp + margin,
+                "{name} {axis}: |correction| {corr} > |compensation| {comp} + {margin}"
+            );
+            assert!(a["segments"].as_array().is_some_and(|s| !s.is_empty()));
+        }
+    }
+}
+
+#[test]
+fn krl_program_has_the_cad_poses_and_the_poscorr_limits_are_printed() {
+    let dir = tempfile::tempdir().unwrap();
+    for name in ["circle.csv", "s-curve.csv"] {
+        let file = seam_file(name);
+        let krl = dir.path().join("weld.src");
+        let o = run(&[
+            "plan",
+            "--poses",
+            &file,
+            "--axes",
+            "x,y,z,a,b,c",
+            "--frame",
+            "seam",
+            "--krl",
+            krl.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let stdout = String::from_utf8_lossy(&o.stdout);
+        assert!(
+            stdout.contains("POSCORR limits") && stdout.contains("MaxTrans"),
+            "{stdout}"
+        );
+        let text = std::fs::read_to_string(&krl).unwrap();
+        assert!(text.contains("DEF weld()") && text.trim_end().ends_with("END"));
+        assert!(
+            text.contains("$VEL.CP = 0.005000"),
+            "300 mm/min is 0.005 m/s"
+        );
+        assert!(text.contains("SPLINE") && text.contains("ENDSPLINE"));
+        assert!(text.contains("; ret = RSI_ON(#ABSOLUTE)"));
+        let cad = csv_poses(&file);
+        let motions = krl_points(&text);
+        // PTP approach, LIN to the first pose, SPL through the others, LIN retract; values to
+        // 4 decimals (KRL REAL is single precision: 2.4e-4 mm resolution at 2000 mm).
+        assert_eq!(motions.len(), cad.len() + 2, "{name}");
+        assert_eq!(motions[0].0, "PTP");
+        assert_eq!(motions[1].0, "LIN");
+        assert!(motions[2..cad.len() + 1].iter().all(|(k, _)| k == "SPL"));
+        for (i, want) in cad.iter().enumerate() {
+            let got = motions[i + 1].1;
+            for k in 0..3 {
+                assert!((got[k] - want[k]).abs() <= 5.001e-5, "{name} pose {i} {k}");
+            }
+            for k in 3..6 {
+                assert!(
+                    angle_diff(got[k], want[k]) <= 5.001e-5,
+                    "{name} pose {i} {k}"
+                );
+            }
+        }
+        // The approach is 50 mm above the first pose along the tool axis (upwards here).
+        let (ptp, first) = (motions[0].1, cad[0]);
+        assert!((ptp[2] - first[2] - 50.0).abs() < 0.1, "{ptp:?}");
+    }
+    // The lin program is two LINs.
+    let krl = dir.path().join("paper.src");
+    let o = run(&["plan", "--krl", krl.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let motions = krl_points(&std::fs::read_to_string(&krl).unwrap());
+    let kinds: Vec<&str> = motions.iter().map(|(k, _)| k.as_str()).collect();
+    assert_eq!(kinds, ["PTP", "LIN", "LIN", "LIN"]);
+    assert!((motions[2].1[0] - 777.229).abs() < 1e-4);
+    // The paper's lin plan needs z ±43.8 mm (the seam's shape).
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("Z  ±43.77"), "{stdout}");
+}
+
+#[test]
+fn bad_program_options_are_errors_that_name_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("p.json");
+    let circle = seam_file("circle.csv");
+    let cases: [(Vec<&str>, &str); 4] = [
+        (
+            vec!["--poses", &circle, "--program", "spline", "--param", "x"],
+            "--param",
+        ),
+        (vec!["--poses", &circle, "--program", "lin"], "line 364"),
+        (
+            vec![
+                "--poses",
+                &circle,
+                "--program",
+                "lin",
+                "--param",
+                "arc-length",
+            ],
+            "line 364",
+        ),
+        (vec!["--speed", "0", "--krl", "/tmp/never.src"], "--speed"),
+    ];
+    for (args, needle) in cases {
+        let mut all = vec!["plan"];
+        all.extend(&args);
+        all.extend(["-o", out.to_str().unwrap()]);
+        let o = run(&all);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{args:?} succeeded");
+        assert!(err.contains(needle), "{args:?}: {err}");
+        assert!(!out.exists());
+    }
+    // x must be monotonic for --param x; the S-curve's is not, and the line is named.
+    let s = seam_file("s-curve.csv");
+    let o = run(&["plan", "--poses", &s, "--program", "lin", "--param", "x"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains(" line ") && err.contains("monotonic"));
+    // The KRL file and the plan file must differ.
+    let same = dir.path().join("same");
+    let o = run(&[
+        "plan",
+        "-o",
+        same.to_str().unwrap(),
+        "--krl",
+        same.to_str().unwrap(),
+    ]);
+    assert!(!o.status.success() && !same.exists());
+}

@@ -207,21 +207,29 @@ pub fn plan(args: PlanArgs) -> anyhow::Result<()> {
         };
         plan::file::write_atomically(krl, |w| plan::krl::write_krl(w, &outcome.plan, &opts))?;
     }
+    let limits = args.krl.as_ref().map(|_| {
+        let l = poscorr_limits(&outcome.plan, POSCORR_MARGIN_MM, POSCORR_MARGIN_DEG);
+        let mut text = format!(
+            "POSCORR limits for the RSI context (largest |correction| + {POSCORR_MARGIN_MM} mm / {POSCORR_MARGIN_DEG} deg):\n"
+        );
+        for line in l.lines() {
+            text.push_str(&format!("  {line}\n"));
+        }
+        text
+    });
     if args.json {
         println!("{}", outcome.plan.to_json());
+        // The limits go to standard error, so that standard output stays one JSON document.
+        if let Some(l) = &limits {
+            eprint!("{l}");
+        }
     } else {
         print!("{}", outcome.plan.summary_table());
         if let Some(out) = &args.output {
             println!("wrote {}", out.display());
         }
-        if let Some(krl) = &args.krl {
-            let limits = poscorr_limits(&outcome.plan, POSCORR_MARGIN_MM, POSCORR_MARGIN_DEG);
-            println!(
-                "POSCORR limits for the RSI context (largest |correction| + {POSCORR_MARGIN_MM} mm / {POSCORR_MARGIN_DEG} deg):"
-            );
-            for l in limits.lines() {
-                println!("  {l}");
-            }
+        if let (Some(krl), Some(l)) = (&args.krl, &limits) {
+            print!("{l}");
             println!("wrote {}", krl.display());
         }
     }

@@ -6,7 +6,8 @@
 //! (`$VEL.CP`): with the `spline` program one SPLINE block with an SPL point at every further
 //! CAD pose, with `lin` one LIN to the last pose. Positions in mm and angles in degrees, base
 //! frame (`$BASE` = the robot base). The RSI calls and the tool and base settings are written as
-//! comments to adapt to the cell. KUKA's own spline through the SPL points is not guaranteed to
+//! comments to adapt to the cell. Values have 4 decimals (KRL's REAL is single precision, about
+//! 2.4e-4 mm at 2000 mm). KUKA's own spline through the SPL points is not guaranteed to
 //! equal the plan's spline between the points (both pass through them); the server's projection
 //! reports the difference per cycle as its residual.
 
@@ -271,77 +272,4 @@ pub fn write_krl(w: &mut dyn Write, plan: &Plan, opts: &KrlOptions) -> std::io::
     writeln!(w, "  LIN {}   ; retract", e6pos(&retract))?;
     writeln!(w, "END")?;
     Ok(())
-}
-
-/// Why a KRL text could not be read back.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("line {line}: {problem}")]
-pub struct KrlReadError {
-    /// Line, 1-based.
-    pub line: usize,
-    /// What is wrong.
-    pub problem: String,
-}
-
-/// One motion of a KRL program: the instruction (`PTP`, `LIN`, `SPL`) and its X..C.
-#[derive(Debug, Clone, PartialEq)]
-pub struct KrlMotion {
-    /// `PTP`, `LIN` or `SPL`.
-    pub instruction: String,
-    /// X, Y, Z (mm), A, B, C (degrees).
-    pub pose: [f64; 6],
-    /// Line, 1-based.
-    pub line: usize,
-}
-
-/// The motions of a KRL program with an inline E6POS aggregate (`LIN {X 1, Y 2, ...}`),
-/// comments (`;`) ignored.
-pub fn read_krl_motions(text: &str) -> Result<Vec<KrlMotion>, KrlReadError> {
-    let mut out = Vec::new();
-    for (i, raw) in text.lines().enumerate() {
-        let line = i + 1;
-        let code = raw.split(';').next().unwrap_or("").trim();
-        let Some((instruction, rest)) = code.split_once(char::is_whitespace) else {
-            continue;
-        };
-        let instruction = instruction.to_ascii_uppercase();
-        if !matches!(instruction.as_str(), "PTP" | "LIN" | "SPL") {
-            continue;
-        }
-        let err = |problem: String| KrlReadError { line, problem };
-        let body = rest
-            .trim()
-            .strip_prefix('{')
-            .and_then(|r| r.split_once('}'))
-            .map(|(b, _)| b)
-            .ok_or_else(|| err("expected an aggregate {X .., Y .., ...}".into()))?;
-        let mut pose = [f64::NAN; 6];
-        for field in body.split(',') {
-            let mut it = field.split_whitespace();
-            let (Some(name), Some(value)) = (it.next(), it.next()) else {
-                return Err(err(format!("field `{}` is not `NAME VALUE`", field.trim())));
-            };
-            let k = match name.to_ascii_uppercase().as_str() {
-                "X" => 0,
-                "Y" => 1,
-                "Z" => 2,
-                "A" => 3,
-                "B" => 4,
-                "C" => 5,
-                _ => continue,
-            };
-            pose[k] = value
-                .parse()
-                .map_err(|_| err(format!("{name} `{value}` is not a number")))?;
-        }
-        if pose.iter().any(|v| v.is_nan()) {
-            return Err(err("the aggregate needs X, Y, Z, A, B and C".into()));
-        }
-        out.push(KrlMotion {
-            instruction,
-            pose,
-            line,
-        });
-    }
-    Ok(out)
 }
