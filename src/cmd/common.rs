@@ -30,7 +30,7 @@ pub fn parse_vec3(s: &str) -> Result<[f64; 3], String> {
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
 pub enum FrameArg {
-    /// Tool (TCP) frame: x along travel, z into the workpiece.
+    /// Tool (TCP) frame: z into the workpiece (on the paper's seam x points against travel).
     Tool,
     /// Robot base frame.
     Base,

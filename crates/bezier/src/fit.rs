@@ -3,7 +3,7 @@
 use nalgebra::{DMatrix, DVector, SVD};
 use serde::{Deserialize, Serialize};
 
-use crate::{BezierCurve, MAX_CONTROL_POINTS, MAX_ORDER, bernstein_row};
+use crate::{BezierCurve, MAX_ORDER, bernstein_row};
 
 /// The `max_order` of [`FitOptions::new`]: 20.
 pub const DEFAULT_MAX_ORDER: usize = 20;
@@ -421,17 +421,24 @@ fn fit_checked_with(
         });
     }
 
-    let mut row = [0.0; MAX_CONTROL_POINTS];
-    let row = &mut row[..cols];
-    let mut a = DMatrix::<f64>::zeros(m, free.len());
+    // The Bernstein rows, row-major, then the free columns copied column by column into the
+    // (column-major) matrix: sequential writes instead of a stride of m per element.
+    let mut rows = vec![0.0; m * cols];
     let mut rhs = DVector::from_column_slice(values);
-    for (r, &ui) in u.iter().enumerate() {
-        bernstein_row(ui, row);
+    for ((ui, row), r) in u
+        .iter()
+        .zip(rows.chunks_exact_mut(cols))
+        .zip(rhs.iter_mut())
+    {
+        bernstein_row(*ui, row);
         for &(c, v) in &fixed {
-            rhs[r] -= row[c] * v;
+            *r -= row[c] * v;
         }
-        for (k, &c) in free.iter().enumerate() {
-            a[(r, k)] = row[c];
+    }
+    let mut a = DMatrix::<f64>::zeros(m, free.len());
+    for (column, &c) in a.as_mut_slice().chunks_exact_mut(m).zip(&free) {
+        for (dst, row) in column.iter_mut().zip(rows.chunks_exact(cols)) {
+            *dst = row[c];
         }
     }
 
@@ -479,11 +486,15 @@ fn fit_checked_with(
         reason: "a control point is not finite",
     })?;
 
+    // The fitted values from the Bernstein rows already computed: O(n) a sample instead of
+    // de Casteljau's O(n²) (the same sum, to rounding).
+    let points = curve.control_points();
     let mut max_error = 0.0_f64;
     let mut max_error_index = 0;
     let mut sum_sq = 0.0;
-    for (i, (&ui, &vi)) in u.iter().zip(values).enumerate() {
-        let e = (curve.eval(ui) - vi).abs();
+    for (i, (row, &vi)) in rows.chunks_exact(cols).zip(values).enumerate() {
+        let fitted: f64 = row.iter().zip(points).map(|(b, p)| b * p).sum();
+        let e = (fitted - vi).abs();
         if e > max_error {
             max_error = e;
             max_error_index = i;

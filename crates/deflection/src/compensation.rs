@@ -77,7 +77,8 @@ impl std::ops::Mul<f64> for Wrench {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum WrenchFrame {
-    /// The tool (TCP) frame: x along travel, z into the workpiece; rotates with the tool.
+    /// The tool (TCP) frame: z into the workpiece (on the paper's seam x points against
+    /// travel); rotates with the tool.
     #[default]
     Tool,
     /// The robot base frame.
@@ -273,7 +274,7 @@ pub struct PoseAnalysis {
     pub compensation: Compensation,
     /// The rotational part of the compensation before L_b: the small rotation ω = J_ω·K⁻¹·Γ
     /// (base frame, radians, a rotation vector) that, applied on the left of the CAD
-    /// orientation (R = exp([ω]×)·R_CAD), cancels the tool's tilt under load to first order.
+    /// orientation (R = exp(ω×)·R_CAD), cancels the tool's tilt under load to first order.
     /// [`Compensation`]'s dA, dB, dC are L_b·ω, the same rotation as rates of the KUKA angles.
     pub compensation_rotation: Vector3<f64>,
 }

@@ -389,7 +389,7 @@ fn x_parametrisation(
 /// - `lin` program: the curves fit the planned absolute values (CAD plus compensation on the
 ///   compensated axes; angles as KUKA angles), the correction is curve minus line.
 /// - `spline` program: the curves fit the correction itself: the compensation (mm) on x, y, z,
-///   and on A, B, C the KUKA angles of the compensation rotation exp([ω]×) (ω the rotational
+///   and on A, B, C the KUKA angles of the compensation rotation exp(ω×) (ω the rotational
 ///   part of Eq. 6, base frame), applied on the left of the program's orientation (the
 ///   controller's convention, [`crate::correction`]).
 pub fn build_plan(req: &PlanRequest<'_>) -> Result<PlanOutcome, PlanError> {

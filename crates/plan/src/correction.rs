@@ -66,7 +66,7 @@ pub fn correction_between(program: &KukaPose, corrected: &KukaPose) -> [f64; 6] 
     ]
 }
 
-/// The A, B, C (degrees) of the correction rotation exp([ω]×) for a rotation vector ω (base
+/// The A, B, C (degrees) of the correction rotation exp(ω×) for a rotation vector ω (base
 /// frame, radians): what the orientation compensation of Eq. 6 is in the controller's
 /// convention.
 pub fn abc_of_rotation_vector(omega: &Vector3<f64>) -> [f64; 3] {

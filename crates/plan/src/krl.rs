@@ -44,7 +44,7 @@ pub struct PoscorrLimits {
     pub max_rot_deg: f64,
 }
 
-/// The limits of a plan, sampled at [`LIMIT_SAMPLES`] values of its parameter.
+/// The limits of a plan, sampled at 10,001 values of its parameter.
 pub fn poscorr_limits(plan: &Plan, margin_mm: f64, margin_deg: f64) -> PoscorrLimits {
     let eval = PlanEvaluator::new(plan);
     let planned: Vec<Axis> = eval.axes().collect();

@@ -1,7 +1,12 @@
 //! Off-line planning of a friction stir welding path (Kolegain et al. 2018, §3): the robot's
-//! deflection along the CAD path from the joint-stiffness model, the compensation added, one
-//! Bézier curve per axis fitted with the order raised until the tolerance holds, and the plan
-//! file that the real-time server evaluates every controller cycle.
+//! deflection along the CAD path from the joint-stiffness model, the compensation added, the robot
+//! program's path ([`program`]: the paper's LIN or a SPLINE through the CAD poses), one Bézier
+//! curve per axis fitted with the order raised until the tolerance holds (by x, paper Eq. 8) or
+//! C¹ segments of the arc length along the program path ([`segments`]), and the plan file that
+//! the real-time server evaluates every controller cycle ([`eval`]), with the parameter found by
+//! projecting the reported position onto the program path ([`track`]). The controller's
+//! correction convention is [`correction::apply_correction`]; [`krl`] writes the KRL program and
+//! the POSCORR limits. docs/conventions.md fixes the conventions.
 //!
 //! Values are in the robot base frame: x, y, z in mm, A, B, C in degrees.
 

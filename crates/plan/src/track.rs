@@ -154,7 +154,8 @@ fn newton(
         let next = (tau + step).clamp(lo, hi);
         let moved = (next - tau).abs();
         tau = next;
-        if moved < 1e-10 {
+        // A step of 1e-7 mm: the next would be below 1e-12 mm (quadratic convergence).
+        if moved < 1e-7 {
             converged = true;
             break;
         }
@@ -304,13 +305,11 @@ impl PathTracker {
             }
             // Before the start or past the end: the nearest point is an end and the position
             // lies beyond it along the tangent.
-            let (_, q, d1, _) = sp.eval_tau(tau, piece);
-            let along = (p - q).dot(&d1);
-            if tau <= 0.0 && along < 0.0 {
-                flags.before_start = true;
-            }
-            if tau >= end && along > 0.0 {
-                flags.after_end = true;
+            if tau <= 0.0 || tau >= end {
+                let (_, q, d1, _) = sp.eval_tau(tau, piece);
+                let along = (p - q).dot(&d1);
+                flags.before_start = tau <= 0.0 && along < 0.0;
+                flags.after_end = tau >= end && along > 0.0;
             }
             self.tau = tau;
             self.piece = piece;
