@@ -27,6 +27,8 @@ use serde::{Deserialize, Serialize};
 /// Two positions closer than this (mm) are the same point (a closed seam's last pose, or an
 /// error between consecutive poses).
 pub const SAME_POINT_MM: f64 = 1e-3;
+/// Largest |coordinate| of a program pose: 10⁷ (mm or degrees).
+pub const MAX_COORDINATE: f64 = 1e7;
 /// Largest turn of the tool between two consecutive poses of a spline program, degrees.
 pub const MAX_POSE_TURN_DEG: f64 = 90.0;
 /// Largest change of travel direction at one pose of a spline program, degrees: a seam that
@@ -80,8 +82,8 @@ pub enum ProgramError {
         /// Poses found.
         found: usize,
     },
-    /// A value is not finite.
-    #[error("pose {index} has a non-finite value")]
+    /// A value is not finite, or beyond [`MAX_COORDINATE`].
+    #[error("pose {index} has a value that is not a finite number within ±{MAX_COORDINATE}")]
     NonFinite {
         /// The pose.
         index: usize,
@@ -119,6 +121,10 @@ pub enum ProgramError {
         /// The angle, degrees.
         angle_deg: f64,
     },
+}
+
+fn usable(p: &[f64; 6]) -> bool {
+    p.iter().all(|v| v.is_finite() && v.abs() <= MAX_COORDINATE)
 }
 
 /// 5-point Gauss-Legendre nodes and weights on [-1, 1].
@@ -228,7 +234,7 @@ impl Spline {
                 found: n,
             });
         }
-        if let Some(index) = points.iter().position(|p| !p.iter().all(|v| v.is_finite())) {
+        if let Some(index) = points.iter().position(|p| !usable(p)) {
             return Err(ProgramError::NonFinite { index });
         }
         let pos: Vec<Vector3<f64>> = points
@@ -498,9 +504,9 @@ impl ProgramPath {
         match program {
             Program::Lin { start, end } => {
                 let (a, b) = (start.to_array(), end.to_array());
-                if !(start.is_finite() && end.is_finite()) {
+                if !(usable(&a) && usable(&b)) {
                     return Err(ProgramError::NonFinite {
-                        index: usize::from(start.is_finite()),
+                        index: usize::from(usable(&a)),
                     });
                 }
                 let p0 = Vector3::new(a[0], a[1], a[2]);

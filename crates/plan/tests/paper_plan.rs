@@ -168,3 +168,60 @@ fn a_version_1_plan_file_loads_and_corrects_as_before() {
     old.save(&out).unwrap();
     assert_eq!(plan::Plan::load(&out).unwrap(), old);
 }
+
+/// A version-2 file with a spline program and arc-length segments: errors name the field.
+#[test]
+fn arc_length_plan_files_are_validated_field_by_field() {
+    let file = concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/seams/s-curve.csv");
+    let path = PosePath::load(std::path::Path::new(file)).unwrap();
+    let (robot, info) = load_robot(None).unwrap();
+    let mut req = PlanRequest::paper(&path, &robot, info);
+    req.program = plan::ProgramKind::Spline;
+    req.param = plan::ParamKind::ArcLength;
+    let out = build_plan(&req).unwrap();
+    let json = out.plan.to_json();
+    let back = plan::Plan::from_json_slice(json.as_bytes(), "s.json").unwrap();
+    assert_eq!(back, out.plan);
+    let v: serde_json::Value = serde_json::from_str(&json).unwrap();
+    assert!(v["axes"]["y"]["segments"].as_array().unwrap().len() > 1);
+    assert!(v["axes"]["y"].get("control_points").is_none());
+    let check = |edit: &dyn Fn(&mut serde_json::Value), needle: &str| {
+        let mut bad = v.clone();
+        edit(&mut bad);
+        let e = plan::Plan::from_json_slice(bad.to_string().as_bytes(), "s.json")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("s.json") && e.contains(needle), "{needle}: {e}");
+    };
+    check(
+        &|p| p["axes"]["y"]["segments"][1]["start"] = 1.0.into(),
+        "axes.y.segments[1].start",
+    );
+    check(
+        &|p| p["axes"]["z"]["segments"][0]["order"] = 30.into(),
+        "axes.z.segments[0].order",
+    );
+    check(
+        &|p| {
+            let pts = p["program"]["points"].as_array_mut().unwrap();
+            pts[3] = pts[2].clone();
+        },
+        "program.points",
+    );
+    check(
+        &|p| p["program"]["points"][5][1] = 1e300.into(),
+        "program.points",
+    );
+    check(
+        &|p| p["parametrisation"] = serde_json::json!({"kind": "x", "x0": 1.0, "x1": 2.0}),
+        "parametrisation",
+    );
+    check(
+        &|p| p["parametrisation"]["s1"] = 10.0.into(),
+        "parametrisation",
+    );
+    check(
+        &|p| p["axes"]["b"]["control_points"] = serde_json::json!([1.0, 2.0]),
+        "axes.b.control_points",
+    );
+}
