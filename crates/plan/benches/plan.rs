@@ -4,12 +4,13 @@
 //! 0.5 µs more).
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
-use deflection::{KukaPose, ProcessWrench};
+use deflection::KukaPose;
 use plan::build::{build_plan, load_robot};
-use plan::{
-    Axis, ParamKind, PathTracker, PlanEvaluator, PlanRequest, PosePath, ProgramKind, TrackerConfig,
-};
+use plan::{PathTracker, PlanEvaluator, PlanRequest, PosePath, TrackerConfig};
 use std::hint::black_box;
+
+mod common;
+use common::{arc_request, circle, walk};
 
 /// The paper's path resampled to `n` poses by linear interpolation between its CAD poses.
 fn dense_path(n: usize) -> PosePath {
@@ -30,46 +31,6 @@ fn dense_path(n: usize) -> PosePath {
         poses,
         sha256: String::new(),
     }
-}
-
-/// A closed circle of `n` chords (radius 200 mm at (1150, 2000, 850), tool pointing down).
-fn circle(n: usize) -> PosePath {
-    let poses: Vec<KukaPose> = (0..=n)
-        .map(|k| {
-            let a = std::f64::consts::TAU * (k % n) as f64 / n as f64;
-            KukaPose::new(
-                1150.0 + 200.0 * a.cos(),
-                2000.0 + 200.0 * a.sin(),
-                850.0,
-                0.0,
-                0.0,
-                180.0,
-            )
-        })
-        .collect();
-    PosePath {
-        source: format!("<circle of {n} chords>"),
-        lines: (1..=poses.len() as u64).collect(),
-        poses,
-        sha256: String::new(),
-    }
-}
-
-fn arc_request<'a>(
-    path: &'a PosePath,
-    robot: &'a deflection::RobotModel,
-    info: plan::format::RobotInfo,
-    all_axes: bool,
-) -> PlanRequest<'a> {
-    let mut req = PlanRequest::paper(path, robot, info);
-    req.program = ProgramKind::Spline;
-    req.param = ParamKind::ArcLength;
-    req.wrench = ProcessWrench::paper_seam();
-    if all_axes {
-        req.axes = Axis::ALL.to_vec();
-        req.compensate = Axis::ALL.to_vec();
-    }
-    req
 }
 
 fn plan_sizes(c: &mut Criterion) {
@@ -109,17 +70,6 @@ fn plan_sizes(c: &mut Criterion) {
         );
     }
     group.finish();
-}
-
-/// Positions along the program path, 0.06 mm apart (300 mm/min at 12 ms), cycling.
-fn walk(eval: &PlanEvaluator, n: usize) -> Vec<[f64; 3]> {
-    let l = eval.program().length_mm();
-    (0..n)
-        .map(|k| {
-            let p = eval.program().position_at_s((0.06 * k as f64) % l);
-            [p.x + 0.05, p.y - 0.02, p.z]
-        })
-        .collect()
 }
 
 fn per_cycle(c: &mut Criterion) {
