@@ -444,3 +444,38 @@ fn bad_program_options_are_errors_that_name_them() {
     ]);
     assert!(!o.status.success() && !same.exists());
 }
+
+/// `--frame seam` with its default wrench (the paper's, read in the seam frame) gives the
+/// paper's compensation on the paper's seam, where tool x points against travel.
+#[test]
+fn deflect_in_the_seam_frame_gives_the_paper_figures_on_the_paper_seam() {
+    let rows = |o: &std::process::Output| -> Vec<Vec<f64>> {
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8_lossy(&o.stdout)
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+            .collect()
+    };
+    let tool = rows(&run(&["deflect", "--poses", CAD]));
+    let seam = rows(&run(&["deflect", "--poses", CAD, "--frame", "seam"]));
+    assert_eq!(tool.len(), 100);
+    for (a, b) in tool.iter().zip(&seam) {
+        for k in 12..18 {
+            assert!((a[k] - b[k]).abs() <= 2e-6, "{a:?} vs {b:?}");
+        }
+    }
+    // Fig. 5: dY -2.65 -> -2.20 mm, dZ -7.29 -> -4.95 mm (this model).
+    assert!((seam[0][13] + 2.653).abs() < 1e-3 && (seam[99][14] + 4.950).abs() < 1e-3);
+    // The paper's numbers taken literally as (t, l, n) components reverse the advance and
+    // lateral forces, and the figures move.
+    let literal = rows(&run(&[
+        "deflect",
+        "--poses",
+        CAD,
+        "--frame",
+        "seam",
+        "--force=-420,-150,8000",
+    ]));
+    assert!((literal[0][13] - seam[0][13]).abs() > 0.5);
+}
