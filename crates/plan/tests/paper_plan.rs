@@ -120,7 +120,8 @@ fn plan_json_round_trips_and_bad_files_are_named() {
     assert!(v["axes"]["y"]["control_points"].is_array());
     assert!(v["axes"]["b"]["max_error"].is_number());
 
-    let bad = json.replacen("\"version\": 1", "\"version\": 7", 1);
+    let bad = json.replacen("\"version\": 2", "\"version\": 7", 1);
+    assert_ne!(bad, json);
     let e = plan::Plan::from_json_slice(bad.as_bytes(), "p.json")
         .unwrap_err()
         .to_string();
@@ -243,4 +244,93 @@ fn every_pose_matches_the_independent_reference() {
         }
         eprintln!("{key}: worst compensation difference {worst:.2e} mm/°");
     }
+}
+
+/// A version-1 plan file written before the program path existed (copied from the faults
+/// crate's test data, made by `fsw-rsi plan -o` at the time) still loads, as a lin program by
+/// x, and gives the corrections of the same plan made now.
+#[test]
+fn a_version_1_plan_file_loads_and_corrects_as_before() {
+    let file = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/plan-v1-paper.json");
+    let text = std::fs::read_to_string(file).unwrap();
+    assert!(text.contains("\"version\": 1") && text.contains("\"nominal\""));
+    let old = plan::Plan::load(std::path::Path::new(file)).unwrap();
+    assert_eq!(old.version, plan::format::VERSION);
+    assert_eq!(old.program.kind(), "lin");
+    let path = PosePath::paper();
+    let (robot, info) = load_robot(None).unwrap();
+    let now = build_plan(&PlanRequest::paper(&path, &robot, info))
+        .unwrap()
+        .plan;
+    let (a, b) = (PlanEvaluator::new(&old), PlanEvaluator::new(&now));
+    assert_eq!(a.axes().collect::<Vec<_>>(), b.axes().collect::<Vec<_>>());
+    for k in 0..=200 {
+        let x = 1522.5 - 745.271 * f64::from(k) / 200.0;
+        let (ca, cb) = (a.correction_at_x(x), b.correction_at_x(x));
+        for i in 0..6 {
+            assert!((ca.values[i] - cb.values[i]).abs() < 1e-9, "x {x} axis {i}");
+        }
+    }
+    // Saved again, it is a version-2 file that reads back equal.
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("v2.json");
+    old.save(&out).unwrap();
+    assert_eq!(plan::Plan::load(&out).unwrap(), old);
+}
+
+/// A version-2 file with a spline program and arc-length segments: errors name the field.
+#[test]
+fn arc_length_plan_files_are_validated_field_by_field() {
+    let file = concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/seams/s-curve.csv");
+    let path = PosePath::load(std::path::Path::new(file)).unwrap();
+    let (robot, info) = load_robot(None).unwrap();
+    let mut req = PlanRequest::paper(&path, &robot, info);
+    req.program = plan::ProgramKind::Spline;
+    req.param = plan::ParamKind::ArcLength;
+    let out = build_plan(&req).unwrap();
+    let json = out.plan.to_json();
+    let back = plan::Plan::from_json_slice(json.as_bytes(), "s.json").unwrap();
+    assert_eq!(back, out.plan);
+    let v: serde_json::Value = serde_json::from_str(&json).unwrap();
+    assert!(v["axes"]["y"]["segments"].as_array().unwrap().len() > 1);
+    assert!(v["axes"]["y"].get("control_points").is_none());
+    let check = |edit: &dyn Fn(&mut serde_json::Value), needle: &str| {
+        let mut bad = v.clone();
+        edit(&mut bad);
+        let e = plan::Plan::from_json_slice(bad.to_string().as_bytes(), "s.json")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("s.json") && e.contains(needle), "{needle}: {e}");
+    };
+    check(
+        &|p| p["axes"]["y"]["segments"][1]["start"] = 1.0.into(),
+        "axes.y.segments[1].start",
+    );
+    check(
+        &|p| p["axes"]["z"]["segments"][0]["order"] = 30.into(),
+        "axes.z.segments[0].order",
+    );
+    check(
+        &|p| {
+            let pts = p["program"]["points"].as_array_mut().unwrap();
+            pts[3] = pts[2].clone();
+        },
+        "program.points",
+    );
+    check(
+        &|p| p["program"]["points"][5][1] = 1e300.into(),
+        "program.points",
+    );
+    check(
+        &|p| p["parametrisation"] = serde_json::json!({"kind": "x", "x0": 1.0, "x1": 2.0}),
+        "parametrisation",
+    );
+    check(
+        &|p| p["parametrisation"]["s1"] = 10.0.into(),
+        "parametrisation",
+    );
+    check(
+        &|p| p["axes"]["b"]["control_points"] = serde_json::json!([1.0, 2.0]),
+        "axes.b.control_points",
+    );
 }

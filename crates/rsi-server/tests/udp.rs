@@ -234,6 +234,8 @@ fn a_burst_of_ten_thousand_datagrams_in_a_second() {
         .map(|a| sen.slot(&format!("RKorr.{a}")).unwrap())
         .collect();
     let mut prev = plan::PerAxis::splat(0.0f64);
+    let cfg = engine_config();
+    let mut new_sessions = 0u64;
     for r in &replies {
         let t = sen.parse(r, Root::Sen, &mut v).unwrap();
         assert!(t.ipoc > IPOC0 && t.ipoc <= IPOC0 + STEP * k);
@@ -241,14 +243,31 @@ fn a_burst_of_ten_thousand_datagrams_in_a_second() {
         for (i, s) in slots.iter().enumerate() {
             total[Axis::ALL[i]] = v.get(*s).unwrap();
         }
-        // The wire has 4 decimals.
-        let cfg = engine_config();
+        // The wire has 4 decimals. A reply within a step of zero after a far one is a new
+        // session (a host stall can make the kernel drop more than the restart gap of the
+        // burst: a confirmed restart, from zero); the summary must count it.
+        let within = |a: &plan::PerAxis<f64>| {
+            Axis::ALL
+                .iter()
+                .all(|&i| (total[i] - a[i]).abs() <= cfg.limits[i].per_cycle + 1e-4)
+        };
+        if !within(&prev) {
+            assert!(
+                within(&plan::PerAxis::splat(0.0)),
+                "stepped {prev:?} -> {total:?} (IPOC {}): {summary}",
+                t.ipoc
+            );
+            new_sessions += 1;
+        }
         for i in Axis::ALL {
-            assert!((total[i] - prev[i]).abs() <= cfg.limits[i].per_cycle + 1e-4);
             assert!(total[i].abs() <= cfg.limits[i].total + 1e-4);
         }
         prev = total;
     }
+    assert!(
+        new_sessions < summary.engine.sessions,
+        "{new_sessions} restarts seen in the replies: {summary}"
+    );
     assert_eq!(summary.replied, replies.len() as u64);
     assert!(summary.replied <= sent_valid + summary.engine.duplicates);
     assert_eq!(
@@ -259,5 +278,11 @@ fn a_burst_of_ten_thousand_datagrams_in_a_second() {
     // Loopback keeps most of them: the server saw and answered at least a part of the burst.
     assert!(summary.replied > 1_000, "{summary}");
     assert!(summary.foreign > 0 && summary.rejected > 0, "{summary}");
-    assert_eq!(summary.engine.sessions, 1, "{summary}");
+    // One session, unless a stall made the kernel drop more than the restart gap (then a
+    // confirmed restart: the IPOC jumped).
+    assert_eq!(
+        summary.engine.sessions,
+        1 + summary.engine.restarts,
+        "{summary}"
+    );
 }

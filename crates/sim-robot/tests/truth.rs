@@ -120,7 +120,10 @@ fn linear_truth_is_the_planners_linear_law() {
     for pose in paper_poses().iter().step_by(11) {
         let q = model.inverse_pose(pose, Configuration::default()).unwrap();
         let eq = robot.equilibrium(&q, Some(&paper_load()), None);
-        let w = wrench.in_base(&model.tool_rotation(&q)).to_vector();
+        let w = wrench
+            .in_base(&model.tool_rotation(&q), None)
+            .expect("a tool-frame wrench needs no travel")
+            .to_vector();
         let dq = -(model.jacobian(&q).transpose() * w).component_div(&k) * 1.1;
         assert!((eq.q - (q + dq)).amax() < 1e-15, "{} vs {}", eq.q, q + dq);
         let tcp = (eq.tcp.translation.vector - model.forward(&(q + dq)).translation.vector).norm();
