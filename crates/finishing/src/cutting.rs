@@ -16,8 +16,9 @@
 //! `n = 60 ω_c/(N (ε + 2kπ))`, `ε = π − 2 atan κ`. `a_crit(a_e)` is the minimum positive `a_lim`
 //! over all chatter frequencies of the FRF.
 //!
-//! The zero-order solution misses the flip (period-doubling) lobes of low radial immersion; a
-//! semi-discretisation cross-check is not implemented (see docs/finishing.md).
+//! The zero-order solution misses the flip (period-doubling) lobes of low radial immersion and is
+//! optimistic there; [`crate::sd`] computes the same model by semi-discretisation, and
+//! [`critical_table`] uses either.
 
 use std::f64::consts::PI;
 use std::path::{Path, PathBuf};
@@ -152,6 +153,43 @@ impl Frf {
         Ok(out)
     }
 
+    /// The largest |G| of both directions, m/N, and its frequency, Hz.
+    pub fn peak(&self) -> (f64, f64) {
+        let mut best = (0.0, 0.0);
+        for (i, f) in self.freq_hz.iter().enumerate() {
+            let m = self.gxx[i].norm().max(self.gyy[i].norm());
+            if m > best.0 {
+                best = (m, *f);
+            }
+        }
+        best
+    }
+
+    /// Refuse receptances whose magnitude no tool tip has: a peak above
+    /// [`MAX_PLAUSIBLE_RECEPTANCE`] m/N (a file in mm/N or µm/N) or below
+    /// [`MIN_PLAUSIBLE_RECEPTANCE`] m/N.
+    pub fn check_plausible(&self) -> Result<(), CuttingError> {
+        let (peak, f) = self.peak();
+        if peak > MAX_PLAUSIBLE_RECEPTANCE {
+            return Err(CuttingError::ImplausibleFrf(format!(
+                "the largest receptance is {peak:.3e} m/N (at {f:.1} Hz), a dynamic stiffness of only \
+                 {:.3} N/m; a tool tip's peak is between {MIN_PLAUSIBLE_RECEPTANCE:.0e} and \
+                 {MAX_PLAUSIBLE_RECEPTANCE:.0e} m/N: is the file in mm/N? The FRF must be in m/N \
+                 (multiply mm/N by 1e-3)",
+                1.0 / peak
+            )));
+        }
+        if peak < MIN_PLAUSIBLE_RECEPTANCE {
+            return Err(CuttingError::ImplausibleFrf(format!(
+                "the largest receptance is {peak:.3e} m/N (at {f:.1} Hz), a dynamic stiffness of \
+                 {:.3e} N/m; a tool tip's peak is between {MIN_PLAUSIBLE_RECEPTANCE:.0e} and \
+                 {MAX_PLAUSIBLE_RECEPTANCE:.0e} m/N: the FRF must be in m/N",
+                1.0 / peak
+            )));
+        }
+        Ok(())
+    }
+
     /// Write the CSV layout of [`Frf::read_csv`].
     pub fn write_csv<W: std::io::Write>(&self, mut w: W) -> std::io::Result<()> {
         writeln!(
@@ -169,6 +207,11 @@ impl Frf {
         w.flush()
     }
 }
+
+/// The largest tool-tip receptance accepted, m/N (1 mm/N: a dynamic stiffness of 1 kN/m).
+pub const MAX_PLAUSIBLE_RECEPTANCE: f64 = 1e-3;
+/// The smallest peak receptance accepted, m/N (a dynamic stiffness of 1e11 N/m).
+pub const MIN_PLAUSIBLE_RECEPTANCE: f64 = 1e-11;
 
 /// Column names of the FRF CSV.
 pub const FRF_COLUMNS: [&str; 5] = ["freq_hz", "gxx_re", "gxx_im", "gyy_re", "gyy_im"];
@@ -200,7 +243,7 @@ pub struct CuttingParams {
 }
 
 impl CuttingParams {
-    fn check(&self) -> Result<(), CuttingError> {
+    pub(crate) fn check(&self) -> Result<(), CuttingError> {
         let bad = |name, value: f64, expected| {
             Err(CuttingError::Parameter {
                 name,
@@ -271,9 +314,11 @@ pub struct LimitPoint {
 }
 
 impl LimitPoint {
-    /// Spindle speed of lobe `k` (0 = rightmost), rev/min.
+    /// Spindle speed of lobe `k` (0 = rightmost), rev/min: `n = 60 ω_c/(N (ε + 2kπ))` with the
+    /// chatter frequency ω_c in rad/s.
     pub fn rpm(&self, flutes: u32, k: u32) -> f64 {
-        60.0 * self.chatter_hz / (flutes as f64 * (self.epsilon_rad + 2.0 * PI * k as f64))
+        let omega_c = 2.0 * PI * self.chatter_hz;
+        60.0 * omega_c / (flutes as f64 * (self.epsilon_rad + 2.0 * PI * k as f64))
     }
 }
 
@@ -343,13 +388,83 @@ pub fn critical_depth(
     params: &CuttingParams,
     ae_mm: f64,
 ) -> Result<(f64, f64), CuttingError> {
+    critical_point(frf, params, ae_mm).map(|p| (p.a_lim_mm, p.chatter_hz))
+}
+
+/// The limit point of the absolute stability limit at `ae_mm` (its `rpm(N, 0)` is the speed of
+/// the k = 0 lobe's minimum).
+pub fn critical_point(
+    frf: &Frf,
+    params: &CuttingParams,
+    ae_mm: f64,
+) -> Result<LimitPoint, CuttingError> {
     let lim = stability_limits(frf, params, ae_mm)?;
-    lim.iter()
+    lim.into_iter()
         .min_by(|a, b| a.a_lim_mm.total_cmp(&b.a_lim_mm))
-        .map(|p| (p.a_lim_mm, p.chatter_hz))
         .ok_or(CuttingError::NoLimit {
             radial_depth_mm: ae_mm,
         })
+}
+
+/// How the critical depths are computed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StabilityMethod {
+    /// Semi-discretisation over the spindle's speed range ([`crate::sd`]).
+    #[default]
+    Sd,
+    /// The zero-order (Altintas–Budak) absolute limit over all speeds.
+    Zoa,
+}
+
+impl StabilityMethod {
+    /// The name used on the command line and in files (`sd`, `zoa`).
+    pub fn name(self) -> &'static str {
+        match self {
+            StabilityMethod::Sd => "sd",
+            StabilityMethod::Zoa => "zoa",
+        }
+    }
+}
+
+/// Below this a_e/D the zero-order method is optimistic (flip lobes): warn when it is used.
+pub const ZOA_LOW_IMMERSION: f64 = 0.1;
+
+/// The a_crit(a_e) table: zero-order rows when `sd` is None, semi-discretisation rows (with the
+/// zero-order limit beside them) otherwise.
+pub fn critical_table(
+    frf: &Frf,
+    params: &CuttingParams,
+    candidates_mm: &[f64],
+    sd: Option<(&crate::sd::ModalModel, &crate::sd::SdConfig)>,
+) -> Result<Vec<CriticalRow>, CuttingError> {
+    let mut table = Vec::with_capacity(candidates_mm.len());
+    for &ae in candidates_mm {
+        let p = critical_point(frf, params, ae)?;
+        let zoa_rpm = p.rpm(params.flutes, 0);
+        table.push(match sd {
+            None => CriticalRow {
+                radial_depth_mm: ae,
+                critical_axial_mm: p.a_lim_mm,
+                spindle_rpm: zoa_rpm,
+                chatter_hz: Some(p.chatter_hz),
+                zoa_critical_axial_mm: None,
+                bifurcation: None,
+            },
+            Some((model, cfg)) => {
+                let c = crate::sd::sd_critical_depth(model, params, ae, p.a_lim_mm, cfg)?;
+                CriticalRow {
+                    radial_depth_mm: ae,
+                    critical_axial_mm: c.axial_mm,
+                    spindle_rpm: c.spindle_rpm,
+                    chatter_hz: None,
+                    zoa_critical_axial_mm: Some(p.a_lim_mm),
+                    bifurcation: Some(c.bifurcation),
+                }
+            }
+        });
+    }
+    Ok(table)
 }
 
 /// One row of the a_crit(a_e) table.
@@ -357,15 +472,27 @@ pub fn critical_depth(
 pub struct CriticalRow {
     /// Radial depth a_e, mm.
     pub radial_depth_mm: f64,
-    /// a_crit, mm.
+    /// a_crit, mm, by the table's method.
     pub critical_axial_mm: f64,
-    /// Chatter frequency at a_crit, Hz.
-    pub chatter_hz: f64,
+    /// Spindle speed where a_crit is reached, rev/min: zero-order, the minimum of the k = 0
+    /// lobe; semi-discretisation, the speed of the lowest limit in the spindle's range.
+    pub spindle_rpm: f64,
+    /// Chatter frequency at a_crit, Hz (zero-order rows).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub chatter_hz: Option<f64>,
+    /// The zero-order absolute limit at the same a_e, mm (semi-discretisation rows).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub zoa_critical_axial_mm: Option<f64>,
+    /// Kind of instability at a_crit (semi-discretisation rows).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bifurcation: Option<crate::sd::Bifurcation>,
 }
 
 /// The chosen depths.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct DepthChoice {
+    /// How the table's critical depths were computed.
+    pub method: StabilityMethod,
     /// Chosen radial depth per pass a_e, mm.
     pub radial_depth_mm: f64,
     /// Axial depth per step a_p, mm (= the required width if `axial_steps` is 1).
@@ -400,6 +527,25 @@ pub fn choose_depths(
     safety: f64,
     candidates_mm: &[f64],
 ) -> Result<DepthChoice, CuttingError> {
+    check_choice_inputs(width_mm, total_depth_mm, safety, candidates_mm)?;
+    let table = critical_table(frf, params, candidates_mm, None)?;
+    choose_from_table(
+        table,
+        StabilityMethod::Zoa,
+        width_mm,
+        total_depth_mm,
+        depth_tolerance_mm,
+        safety,
+    )
+}
+
+/// Check the inputs of [`choose_from_table`] before the (possibly long) table is computed.
+pub fn check_choice_inputs(
+    width_mm: f64,
+    total_depth_mm: f64,
+    safety: f64,
+    candidates_mm: &[f64],
+) -> Result<(), CuttingError> {
     if !(safety.is_finite() && safety >= 1.0) {
         return Err(CuttingError::Parameter {
             name: "safety",
@@ -407,7 +553,7 @@ pub fn choose_depths(
             expected: "a factor >= 1 (a_p <= a_crit / S)",
         });
     }
-    for (name, v) in [("width_mm", width_mm), ("total_depth_mm", total_depth_mm)] {
+    for (name, v) in [("width", width_mm), ("depth", total_depth_mm)] {
         if !(v.is_finite() && v > 0.0) {
             return Err(CuttingError::Parameter {
                 name,
@@ -423,15 +569,20 @@ pub fn choose_depths(
             expected: "at least one radial depth",
         });
     }
-    let mut table = Vec::new();
-    for &ae in candidates_mm {
-        let (a, f) = critical_depth(frf, params, ae)?;
-        table.push(CriticalRow {
-            radial_depth_mm: ae,
-            critical_axial_mm: a,
-            chatter_hz: f,
-        });
-    }
+    Ok(())
+}
+
+/// The rule of [`choose_depths`] applied to a computed table.
+pub fn choose_from_table(
+    table: Vec<CriticalRow>,
+    method: StabilityMethod,
+    width_mm: f64,
+    total_depth_mm: f64,
+    depth_tolerance_mm: f64,
+    safety: f64,
+) -> Result<DepthChoice, CuttingError> {
+    let cands: Vec<f64> = table.iter().map(|r| r.radial_depth_mm).collect();
+    check_choice_inputs(width_mm, total_depth_mm, safety, &cands)?;
     let passes = |ae: f64| ((((total_depth_mm - depth_tolerance_mm) / ae).ceil()) as usize).max(1);
     let best = table
         .iter()
@@ -439,6 +590,7 @@ pub fn choose_depths(
         .max_by(|a, b| a.radial_depth_mm.total_cmp(&b.radial_depth_mm));
     if let Some(r) = best {
         return Ok(DepthChoice {
+            method,
             radial_depth_mm: r.radial_depth_mm,
             axial_depth_mm: width_mm,
             critical_axial_mm: r.critical_axial_mm,
@@ -455,6 +607,7 @@ pub fn choose_depths(
     };
     let r = table
         .iter()
+        .filter(|r| r.critical_axial_mm > 0.0)
         .min_by(|a, b| {
             cost(a)
                 .0
@@ -463,10 +616,11 @@ pub fn choose_depths(
         })
         .copied()
         .ok_or(CuttingError::NoLimit {
-            radial_depth_mm: candidates_mm[0],
+            radial_depth_mm: cands[0],
         })?;
     let steps = cost(&r).1;
     Ok(DepthChoice {
+        method,
         radial_depth_mm: r.radial_depth_mm,
         axial_depth_mm: width_mm / steps as f64,
         critical_axial_mm: r.critical_axial_mm,

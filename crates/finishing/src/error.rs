@@ -216,6 +216,17 @@ pub enum CuttingError {
         /// Radial depth, mm.
         radial_depth_mm: f64,
     },
+    /// No modal model could be fitted to the FRF (semi-discretisation).
+    #[error("modal fit of the FRF's {direction} direction: {message}")]
+    ModalFit {
+        /// "x" or "y".
+        direction: &'static str,
+        /// What went wrong.
+        message: String,
+    },
+    /// The FRF's magnitude is implausible for a tool tip (wrong units).
+    #[error("{0}")]
+    ImplausibleFrf(String),
     /// The SVG plot could not be drawn or written.
     #[error("stability lobe plot: {0}")]
     Plot(String),

@@ -13,6 +13,7 @@
 //! - [`corner`]: plane fits of the corner, flash height, depth of cut, tool orientation, entry
 //!   and exit planes, passes and the milling path;
 //! - [`cutting`]: zero-order stability lobes, absolute stability limit, choice of depths;
+//!   [`sd`]: the semi-discretisation check of the same model;
 //!   [`plot`]: the SVG lobe diagram;
 //! - [`euler`]: Stäubli XYZ and KUKA ABC Euler angles at the edges;
 //! - [`synth`]: synthetic data with a known ground truth.
@@ -33,6 +34,7 @@ pub mod fit;
 pub mod plot;
 pub mod profile;
 pub mod scan;
+pub mod sd;
 pub mod synth;
 
 pub use calib::{HandEye, HandEyeFile};

@@ -8,7 +8,8 @@ use finishing::calib::{
 };
 use finishing::corner::{CornerConfig, PathConfig, PoseKind, analyse_corner, finish_path};
 use finishing::cutting::{
-    CuttingParams, MillingMode, choose_depths, critical_depth, stability_limits,
+    CuttingParams, MillingMode, choose_depths, critical_depth, critical_point, critical_table,
+    stability_limits,
 };
 use finishing::error::CalibrationError;
 use finishing::euler::EulerConvention;
@@ -21,6 +22,7 @@ use nalgebra::{Isometry3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
+use std::f64::consts::PI;
 
 fn rng(seed: u64) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(seed)
@@ -637,4 +639,167 @@ fn t5_depth_choice_and_svg() {
     .unwrap();
     assert!(svg.starts_with("<svg") || svg.contains("<svg"));
     assert!(svg.contains("absolute limit") && svg.contains("<polyline"));
+}
+
+/// Speed of the k = 0 lobe's minimum for the T5 slot, computed here from the SDOF closed form
+/// (not by the crate): for a slot with G_xx = G_yy = G the eigenvalues of [α][G] are
+/// (−K_r π ± iπ) G, so Λ = −1/((−K_r π ± iπ) G); a_lim = −2πΛ_R(1 + κ²)/(N K_t),
+/// ε = π − 2 atan κ and n = 60·2πf/(N ε), minimised over f on a 0.01 Hz grid.
+fn independent_slot_lobe_minimum() -> (f64, f64) {
+    use nalgebra::Complex;
+    let (fnat, zeta, k) = (1000.0, 0.03, 1e7 * 1e-3); // N/mm
+    let (kt, kr, nf) = (796.0, 0.212, 4.0);
+    let mut best = (f64::INFINITY, 0.0);
+    let mut f = 900.0;
+    while f < 1200.0 {
+        let r = f / fnat;
+        let g = Complex::new(1.0, 0.0) / (k * Complex::new(1.0 - r * r, 2.0 * zeta * r));
+        for s in [1.0, -1.0] {
+            let lam: Complex<f64> = -Complex::new(1.0, 0.0) / (Complex::new(-kr * PI, s * PI) * g);
+            let kappa = lam.im / lam.re;
+            let a = -2.0 * PI * lam.re * (1.0 + kappa * kappa) / (nf * kt);
+            if a > 0.0 && a < best.0 {
+                let eps = PI - 2.0 * kappa.atan();
+                best = (a, 60.0 * 2.0 * PI * f / (nf * eps));
+            }
+        }
+        f += 0.01;
+    }
+    best
+}
+
+#[test]
+fn t5_lobe_speeds_match_an_independent_closed_form() {
+    let frf = spec_frf(0.5);
+    let p = t5_params(MillingMode::Down);
+    let (a_ref, n_ref) = independent_slot_lobe_minimum();
+    let c = critical_point(&frf, &p, 6.0).unwrap();
+    assert!(
+        (c.a_lim_mm / a_ref - 1.0).abs() < 1e-3,
+        "{} vs {a_ref}",
+        c.a_lim_mm
+    );
+    let n = c.rpm(4, 0);
+    assert!(
+        (n / n_ref - 1.0).abs() < 0.01,
+        "k = 0 lobe minimum at {n} rpm, independent {n_ref}"
+    );
+    // The figure: near 27,800 rpm (not 4,431 = 27,800/2π).
+    assert!((26_000.0..30_000.0).contains(&n), "{n}");
+    // Lobe k is at n_0·ε/(ε + 2kπ).
+    let eps = c.epsilon_rad;
+    assert!((c.rpm(4, 2) / n - eps / (eps + 4.0 * PI)).abs() < 1e-12);
+    // The table row carries the same speed.
+    let t = critical_table(&frf, &p, &[6.0], None).unwrap();
+    assert!((t[0].spindle_rpm / n_ref - 1.0).abs() < 0.01);
+}
+
+/// Growth factor per tooth period of the regenerative 2-DOF milling model by a time-domain
+/// simulation written here (RK4, 400 steps per tooth period, instantaneous immersion): an
+/// independent judge of the semi-discretisation.
+fn time_domain_growth(ae_mm: f64, rpm: f64, ap_mm: f64) -> f64 {
+    let (fnat, zeta, k) = (1000.0, 0.03, 1e4); // Hz, -, N/mm
+    let (kt, kr, nf, d) = (796.0, 0.212, 4usize, 6.0);
+    let wn = 2.0 * PI * fnat;
+    let mass = k / (wn * wn);
+    let phi_st = (2.0 * ae_mm / d - 1.0).acos();
+    let tau = 60.0 / (nf as f64 * rpm);
+    let steps = 400usize;
+    let h = tau / steps as f64;
+    let omega = 2.0 * PI * rpm / 60.0;
+    // Force per unit displacement difference at time t (2×2, N/mm).
+    let hmat = |t: f64| {
+        let mut m = [0.0; 4];
+        for j in 0..nf {
+            let phi = (omega * t + 2.0 * PI * j as f64 / nf as f64).rem_euclid(2.0 * PI);
+            if phi >= phi_st && phi <= PI {
+                let (s2, c2) = (2.0 * phi).sin_cos();
+                m[0] += -s2 - kr * (1.0 - c2);
+                m[1] += -(1.0 + c2) - kr * s2;
+                m[2] += (1.0 - c2) - kr * s2;
+                m[3] += s2 - kr * (1.0 + c2);
+            }
+        }
+        m.map(|v| 0.5 * ap_mm * kt * v)
+    };
+    // State [x, y, vx, vy]; history of (x, y) at the grid, one period long.
+    let deriv = |t: f64, s: [f64; 4], del: [f64; 2]| {
+        let m = hmat(t);
+        let (dx, dy) = (s[0] - del[0], s[1] - del[1]);
+        let fx = m[0] * dx + m[1] * dy;
+        let fy = m[2] * dx + m[3] * dy;
+        [
+            s[2],
+            s[3],
+            -wn * wn * s[0] - 2.0 * zeta * wn * s[2] + fx / mass,
+            -wn * wn * s[1] - 2.0 * zeta * wn * s[3] + fy / mass,
+        ]
+    };
+    let mut hist = vec![[0.0f64; 2]; steps + 1];
+    let mut s = [1e-3, 0.0, 0.0, 0.0];
+    let periods = 160;
+    let mut amp = vec![0.0f64; periods];
+    let mut t = 0.0;
+    for p in 0..periods {
+        let mut next = vec![[0.0f64; 2]; steps + 1];
+        next[0] = [s[0], s[1]];
+        for i in 0..steps {
+            let d0 = hist[i];
+            let d1 = hist[i + 1];
+            let dm = [0.5 * (d0[0] + d1[0]), 0.5 * (d0[1] + d1[1])];
+            let add = |a: [f64; 4], b: [f64; 4], c: f64| [0, 1, 2, 3].map(|q| a[q] + c * b[q]);
+            let k1 = deriv(t, s, d0);
+            let k2 = deriv(t + h / 2.0, add(s, k1, h / 2.0), dm);
+            let k3 = deriv(t + h / 2.0, add(s, k2, h / 2.0), dm);
+            let k4 = deriv(t + h, add(s, k3, h), d1);
+            s = [0, 1, 2, 3].map(|q| s[q] + h / 6.0 * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q]));
+            t += h;
+            next[i + 1] = [s[0], s[1]];
+            amp[p] = amp[p].max(s[0].hypot(s[1]));
+        }
+        hist = next;
+    }
+    let (a1, a2) = (amp[periods / 2], amp[periods - 1]);
+    (a2 / a1).powf(1.0 / (periods - 1 - periods / 2) as f64)
+}
+
+#[test]
+fn t5_semi_discretisation_against_zero_order_and_time_domain() {
+    use finishing::sd::{Bifurcation, SdConfig, SdSystem, fit_modes, sd_critical_depth};
+    let frf = spec_frf(2.0);
+    let p = t5_params(MillingMode::Down);
+    let model = fit_modes(&frf).unwrap();
+    assert!(model.fit_error < 1e-9, "{}", model.fit_error);
+    assert!((model.x[0].natural_hz - 1000.0).abs() < 1e-6);
+    assert!((model.x[0].damping - 0.03).abs() < 1e-9);
+    let cfg = SdConfig::default(); // m = 60, 4,000-16,000 rpm
+    let (z03, _) = critical_depth(&frf, &p, 0.3).unwrap();
+    let sd03 = sd_critical_depth(&model, &p, 0.3, z03, &cfg).unwrap();
+    let (z005, _) = critical_depth(&frf, &p, 0.05).unwrap();
+    let sd005 = sd_critical_depth(&model, &p, 0.05, z005, &cfg).unwrap();
+    eprintln!("a_e 0.3: zoa {z03:.3} sd {sd03:?}; a_e 0.05: zoa {z005:.3} sd {sd005:?}");
+    // a_e = 0.3: the minimum of the Hopf lobe next to the zero-order lobe k = 2 (searched
+    // within 4 % below its speed) agrees with the zero-order limit within 2 %.
+    let sys = SdSystem::new(&model, &p, 0.3, 60).unwrap();
+    let n2 = critical_point(&frf, &p, 0.3).unwrap().rpm(4, 2);
+    let hopf = (0..=8)
+        .map(|i| sys.limit_at(n2 * (1.0 - 0.005 * i as f64), z03, 1e-3))
+        .fold(f64::INFINITY, f64::min);
+    assert!(
+        (hopf / z03 - 1.0).abs() < 0.02,
+        "SD Hopf lobe {hopf} vs zero-order {z03}"
+    );
+    assert!(sd03.axial_mm <= z03 * 1.02, "{sd03:?}");
+    // a_e = 0.05: lower (flip lobes), as the audit found (22.7 mm against 33.8 mm).
+    assert!(sd005.axial_mm < 0.8 * z005, "{sd005:?} vs {z005}");
+    assert_eq!(sd005.bifurcation, Bifurcation::Flip);
+    // The independent time-domain simulation: stable 4 % below each limit, unstable 4 % above.
+    for (ae, c) in [(0.05, sd005), (0.3, sd03)] {
+        let below = time_domain_growth(ae, c.spindle_rpm, 0.96 * c.axial_mm);
+        let above = time_domain_growth(ae, c.spindle_rpm, 1.04 * c.axial_mm);
+        assert!(
+            below < 1.0 && above > 1.0,
+            "a_e {ae}: growth {below} / {above} ({c:?})"
+        );
+    }
 }
