@@ -165,6 +165,8 @@ fn cutting_writes_choice_and_svg() {
         "3",
         "--safety",
         "1.5",
+        "--method",
+        "zoa",
         "--svg",
         s(&svg),
         "--out",
@@ -188,7 +190,7 @@ fn cutting_writes_choice_and_svg() {
     assert!((at(6.0) / 0.374 - 1.0).abs() < 0.01, "{}", at(6.0));
     assert!((at(3.0) / 0.978 - 1.0).abs() < 0.01, "{}", at(3.0));
     let text = std::fs::read_to_string(&svg).unwrap();
-    assert!(text.contains("<svg") && text.contains("absolute limit"));
+    assert!(text.contains("<svg") && text.contains("critical depth"));
 }
 
 #[test]

@@ -969,6 +969,99 @@ pub struct ValidationReport {
     pub std_mm: [f64; 4],
 }
 
+/// Thresholds of [`assess`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct QualityOptions {
+    /// Robot position error, 1σ per axis, mm (default 0.1): residuals up to what it explains
+    /// are accepted.
+    pub robot_sigma_mm: f64,
+    /// A residual RMS more than this times its expected value is a problem (default 5).
+    pub factor: f64,
+}
+
+impl Default for QualityOptions {
+    fn default() -> Self {
+        Self {
+            robot_sigma_mm: 0.1,
+            factor: 5.0,
+        }
+    }
+}
+
+/// Whether a calibration's residuals agree with the noise it estimates.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Quality {
+    /// True if no problem was found.
+    pub accepted: bool,
+    /// What is wrong and the likely cause, one sentence each.
+    pub problems: Vec<String>,
+    /// The RMS expected for the stage 1 and stage 2 residuals, mm:
+    /// `√(2(σ_c² + 3σ_r²))`, σ_c the median 3-D uncertainty of a profile's sphere centre
+    /// (from the circle fits), σ_r the robot's.
+    pub expected_stage_rms_mm: f64,
+    /// The RMS expected for the joint refinement's point residuals, mm: `√(σ_p² + 3σ_r²)`, σ_p
+    /// the median circle-fit RMS of the profiles.
+    pub expected_point_rms_mm: f64,
+}
+
+/// Compare the residuals of a calibration with the noise it estimates (see [`Quality`]).
+pub fn assess(c: &Calibration, opts: &QualityOptions) -> Quality {
+    let median = |mut v: Vec<f64>| {
+        if v.is_empty() {
+            return 0.0;
+        }
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let sc = median(
+        c.centres
+            .iter()
+            .map(|(_, _, s)| {
+                (s.circle.sigma[0].powi(2) + s.circle.sigma[1].powi(2) + s.sigma_y_mm.powi(2))
+                    .sqrt()
+            })
+            .collect(),
+    );
+    let sp = median(c.centres.iter().map(|(_, _, s)| s.circle.rms).collect());
+    let sr = opts.robot_sigma_mm.max(0.0);
+    let stage = (2.0 * (sc * sc + 3.0 * sr * sr)).sqrt().max(1e-6);
+    let point = (sp * sp + 3.0 * sr * sr).sqrt().max(1e-6);
+    let mut problems = Vec::new();
+    let ts = &c.two_stage;
+    if ts.stage1.reflection_guarded {
+        problems.push(format!(
+            "stage 1 gave a reflection, not a rotation (the determinant guard fired; stage 1 RMS {:.4} mm): \
+             the sphere centre is most likely on the other side of the laser plane, so the y sign is wrong",
+            ts.stage1.rms_mm
+        ));
+    }
+    let cause = "likely a wrong y sign, profiles paired with the wrong poses, a wrong Euler convention or a wrong sphere radius";
+    for (name, rms) in [("stage 1", ts.stage1.rms_mm), ("stage 2", ts.stage2.rms_mm)] {
+        if rms > opts.factor * stage {
+            problems.push(format!(
+                "{name} residual RMS {rms:.4} mm is {:.0} times the {stage:.4} mm expected from the profile noise \
+                 and a robot error of {sr} mm: {cause}",
+                rms / stage
+            ));
+        }
+    }
+    if let Some(j) = &c.joint
+        && j.rms_mm > opts.factor * point
+    {
+        problems.push(format!(
+            "joint refinement point RMS {:.4} mm is {:.0} times the {point:.4} mm expected: {cause}",
+            j.rms_mm,
+            j.rms_mm / point
+        ));
+    }
+    Quality {
+        accepted: problems.is_empty(),
+        problems,
+        expected_stage_rms_mm: stage,
+        expected_point_rms_mm: point,
+    }
+}
+
 /// The JSON written by `fsw-rsi calibrate` (mm, degrees). `hand_eye` is what `finish-path`
 /// reads.
 #[derive(Debug, Clone, Serialize)]
@@ -987,6 +1080,8 @@ pub struct CalibrationReport {
     pub rejected: Vec<RejectedReport>,
     /// Validation like the paper's Table 1, if validation scans were given.
     pub validation: Option<ValidationReport>,
+    /// Residuals against the noise (a file with `accepted: false` was written with `--force`).
+    pub quality: Quality,
 }
 
 fn arr(v: &Vector3<f64>) -> [f64; 3] {
@@ -1001,6 +1096,7 @@ impl CalibrationReport {
         method: Method,
         convention: EulerConvention,
         validation: Option<(Method, &ValidationTable)>,
+        quality: Quality,
     ) -> Self {
         let ts = &c.two_stage;
         let joint = c.joint.as_ref().map(|j| JointReport {
@@ -1059,18 +1155,38 @@ impl CalibrationReport {
                 mean_mm: t.mean,
                 std_mm: t.std,
             }),
+            quality,
         }
     }
 }
 
-/// The part of a calibration JSON file that [`read_hand_eye_json`] reads.
+/// The part of a calibration JSON file that [`read_calibration_json`] reads.
 #[derive(Debug, Clone, Deserialize)]
 struct HandEyeOnly {
     hand_eye: HandEyeFile,
+    #[serde(default)]
+    quality: Option<Quality>,
+    #[serde(default)]
+    two_stage: Option<GuardOnly>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+struct GuardOnly {
+    #[serde(default)]
+    stage1_reflection_guarded: bool,
 }
 
 /// Read `hand_eye` from a calibration JSON file (as written by `fsw-rsi calibrate`).
 pub fn read_hand_eye_json(path: &std::path::Path) -> Result<HandEye, CalibrationFileError> {
+    read_calibration_json(path).map(|(h, _)| h)
+}
+
+/// Read `hand_eye` and the problems the file records: its `quality.problems` when
+/// `quality.accepted` is false (a calibration written with `--force`), or a fired reflection
+/// guard (`two_stage.stage1_reflection_guarded`, for files without `quality`).
+pub fn read_calibration_json(
+    path: &std::path::Path,
+) -> Result<(HandEye, Vec<String>), CalibrationFileError> {
     let text = std::fs::read_to_string(path).map_err(|source| CalibrationFileError::Io {
         file: path.to_path_buf(),
         source,
@@ -1090,7 +1206,14 @@ pub fn read_hand_eye_json(path: &std::path::Path) -> Result<HandEye, Calibration
             message: "hand_eye: translation_mm and rotation_deg must be finite numbers".into(),
         });
     }
-    Ok(he)
+    let mut problems = match &f.quality {
+        Some(q) if !q.accepted => q.problems.clone(),
+        _ => Vec::new(),
+    };
+    if problems.is_empty() && f.two_stage.is_some_and(|t| t.stage1_reflection_guarded) {
+        problems.push("stage 1 gave a reflection (two_stage.stage1_reflection_guarded): the y sign was probably wrong".into());
+    }
+    Ok((he, problems))
 }
 
 /// Why a calibration JSON file could not be read.

@@ -42,7 +42,10 @@ use crate::scan::{LaserToBase, MedianWindow, median_profile};
 
 /// Run `f` over contiguous chunks of `0..n` on up to `available_parallelism` threads (at most
 /// 8), results in chunk order.
-fn par_chunks<T: Send>(n: usize, f: impl Fn(std::ops::Range<usize>) -> T + Sync) -> Vec<T> {
+pub(crate) fn par_chunks<T: Send>(
+    n: usize,
+    f: impl Fn(std::ops::Range<usize>) -> T + Sync,
+) -> Vec<T> {
     let threads = std::thread::available_parallelism()
         .map(|t| t.get())
         .unwrap_or(1)
@@ -248,10 +251,10 @@ pub fn analyse_corner(
     hand_eye: &HandEye,
     cfg: &CornerConfig,
 ) -> Result<CornerAnalysis, PathError> {
-    check_pos("mark_depth_mm", cfg.mark_depth_mm, true)?;
-    check_pos("mark_width_mm", cfg.mark_width_mm, false)?;
-    check_pos("band_outside_mm", cfg.band_outside_mm, true)?;
-    check_pos("spike_step_mm", cfg.spike_step_mm, false)?;
+    check_pos("mark depth d (mm)", cfg.mark_depth_mm, true)?;
+    check_pos("mark width w (mm)", cfg.mark_width_mm, false)?;
+    check_pos("band outside the side face (mm)", cfg.band_outside_mm, true)?;
+    check_pos("spike step (mm)", cfg.spike_step_mm, false)?;
     if profiles.len() < 2 {
         return Err(PathError::TooFewProfiles(profiles.len()));
     }
@@ -554,6 +557,67 @@ impl ToolAxes {
     }
 }
 
+/// The orientation of the tool frame along the path.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ToolFrame {
+    /// `R₀ · C` with a constant permutation C of the frame axes (SPEC-finishing S9).
+    Axes(ToolAxes),
+    /// Tool z along the spindle axis (−n_s, from the spindle to the tool tip), tool x horizontal
+    /// (perpendicular to the base z axis) and along the feed: KUKA B is then 0, far from the
+    /// B = ±90° singularity of the A, B, C angles. If the spindle axis is vertical, x is along
+    /// the corner line.
+    Spindle,
+}
+
+impl Default for ToolFrame {
+    fn default() -> Self {
+        ToolFrame::Axes(ToolAxes::default())
+    }
+}
+
+impl ToolFrame {
+    /// Parse `spindle` or three signed axes (see [`ToolAxes::parse`]).
+    pub fn parse(s: &str) -> Result<Self, PathError> {
+        if s.trim().eq_ignore_ascii_case("spindle") {
+            Ok(ToolFrame::Spindle)
+        } else {
+            ToolAxes::parse(s).map(ToolFrame::Axes)
+        }
+    }
+
+    /// The text form (`spindle` or e.g. `nt,ns,yt`).
+    pub fn to_text(&self) -> String {
+        match self {
+            ToolFrame::Spindle => "spindle".into(),
+            ToolFrame::Axes(a) => a.to_text(),
+        }
+    }
+
+    /// The tool orientation (tool frame → B) for the orthogonalised corner frame
+    /// `[n_t | n_s | y_t]`.
+    pub fn rotation(&self, frame: &Rotation3<f64>) -> Rotation3<f64> {
+        match self {
+            ToolFrame::Axes(a) => Rotation3::from_matrix_unchecked(frame.matrix() * a.matrix()),
+            ToolFrame::Spindle => {
+                let m = frame.matrix();
+                let z = -m.column(1).into_owned();
+                let yt = m.column(2).into_owned();
+                let h = Vector3::z().cross(&z);
+                let mut x = if h.norm() > 1e-6 {
+                    h.normalize()
+                } else {
+                    (yt - yt.dot(&z) * z).normalize()
+                };
+                if x.dot(&yt) < 0.0 {
+                    x = -x;
+                }
+                let y = z.cross(&x);
+                Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z]))
+            }
+        }
+    }
+}
+
 /// Milling-path parameters. Lengths mm.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PathConfig {
@@ -576,10 +640,15 @@ pub struct PathConfig {
     pub lead_out_mm: f64,
     /// Approach/retract height above each pass along n_t, mm (default 5).
     pub retract_mm: f64,
-    /// Tool frame permutation C.
-    pub tool_axes: ToolAxes,
+    /// Tool frame orientation.
+    pub tool_frame: ToolFrame,
     /// Alternate the direction of successive passes (default false: every pass entry → exit).
     pub zigzag: bool,
+    /// Axial steps per level (default 1): the lateral offset l is split into steps at
+    /// `j·l/steps`, j = 1..steps, milled from the corner edge inwards at each level (the axial
+    /// depth per step is then `l/steps`, as `cutting` recommends when the width does not fit
+    /// under the stability limit).
+    pub axial_steps: usize,
 }
 
 impl Default for PathConfig {
@@ -593,8 +662,9 @@ impl Default for PathConfig {
             lead_in_mm: 5.0,
             lead_out_mm: 5.0,
             retract_mm: 5.0,
-            tool_axes: ToolAxes::default(),
+            tool_frame: ToolFrame::default(),
             zigzag: false,
+            axial_steps: 1,
         }
     }
 }
@@ -640,6 +710,10 @@ pub struct PathPose {
     pub kind: PoseKind,
     /// Cutting level h_k of the pass above the top face, mm.
     pub level_mm: f64,
+    /// Axial step within the level, 1-based.
+    pub axial_step: usize,
+    /// Lateral position of the tool tip from the corner line along −n_s, mm.
+    pub lateral_mm: f64,
     /// Tool pose in B (mm).
     pub pose: Isometry3<f64>,
 }
@@ -653,8 +727,10 @@ pub struct MillingPath {
     pub step_mm: f64,
     /// Levels h_k above the top face, mm, k = 1..N.
     pub levels_mm: Vec<f64>,
-    /// Tool orientation `R₀ · C` (tool frame → B).
+    /// Tool orientation (tool frame → B).
     pub tool_rotation: Rotation3<f64>,
+    /// Axial steps per level.
+    pub axial_steps: usize,
     /// Unit feed direction of the first pass (entry → exit).
     pub feed_direction: Unit<Vector3<f64>>,
     /// All poses, pass by pass.
@@ -663,17 +739,17 @@ pub struct MillingPath {
 
 /// The pass-by-pass path from a corner analysis (see the module docs).
 pub fn plan_path(a: &CornerAnalysis, cfg: &PathConfig) -> Result<MillingPath, PathError> {
-    check_pos("radial_depth_mm", cfg.radial_depth_mm, false)?;
-    check_pos("depth_tolerance_mm", cfg.depth_tolerance_mm, true)?;
-    check_pos("tool_diameter_mm", cfg.tool_diameter_mm, false)?;
-    check_pos("lead_in_mm", cfg.lead_in_mm, true)?;
-    check_pos("lead_out_mm", cfg.lead_out_mm, true)?;
-    check_pos("retract_mm", cfg.retract_mm, true)?;
+    check_pos("radial depth a_e (mm)", cfg.radial_depth_mm, false)?;
+    check_pos("depth tolerance (mm)", cfg.depth_tolerance_mm, true)?;
+    check_pos("tool diameter (mm)", cfg.tool_diameter_mm, false)?;
+    check_pos("lead-in (mm)", cfg.lead_in_mm, true)?;
+    check_pos("lead-out (mm)", cfg.lead_out_mm, true)?;
+    check_pos("retract height (mm)", cfg.retract_mm, true)?;
     if let Some(l) = cfg.lateral_offset_mm
         && !l.is_finite()
     {
         return Err(PathError::Parameter {
-            name: "lateral_offset_mm",
+            name: "lateral offset (mm)",
             value: l,
             expected: "a finite number",
         });
@@ -691,9 +767,16 @@ pub fn plan_path(a: &CornerAnalysis, cfg: &PathConfig) -> Result<MillingPath, Pa
         .collect();
     let nt = a.frame.matrix().column(0).into_owned();
     let ns = a.frame.matrix().column(1).into_owned();
-    let tool_rotation = Rotation3::from_matrix_unchecked(a.frame.matrix() * cfg.tool_axes.matrix());
+    if cfg.axial_steps == 0 {
+        return Err(PathError::Parameter {
+            name: "axial steps",
+            value: 0.0,
+            expected: "at least 1",
+        });
+    }
+    let tool_rotation = cfg.tool_frame.rotation(&a.frame);
     let q = UnitQuaternion::from_rotation_matrix(&tool_rotation);
-    let lateral = cfg.lateral_offset_mm.unwrap_or(a.mark_width_mm);
+    let lateral_total = cfg.lateral_offset_mm.unwrap_or(a.mark_width_mm);
     let comp = if cfg.radius_compensation {
         cfg.tool_diameter_mm / 2.0
     } else {
@@ -702,9 +785,15 @@ pub fn plan_path(a: &CornerAnalysis, cfg: &PathConfig) -> Result<MillingPath, Pa
     let e_en = a.entry.corner_point;
     let e_ex = a.exit.corner_point;
     let feed = Unit::new_normalize(e_ex - e_en);
-    let mut poses = Vec::with_capacity(6 * passes);
-    for (k, &h) in levels.iter().enumerate() {
-        let reverse = cfg.zigzag && k % 2 == 1;
+    let steps = cfg.axial_steps;
+    let mut poses = Vec::with_capacity(6 * passes * steps);
+    let runs = levels
+        .iter()
+        .enumerate()
+        .flat_map(|(k, &h)| (1..=steps).map(move |j| (k, h, j)));
+    for (run, (k, h, step)) in runs.enumerate() {
+        let lateral = lateral_total * step as f64 / steps as f64;
+        let reverse = cfg.zigzag && run % 2 == 1;
         let (start, end, f) = if reverse {
             (e_ex, e_en, -feed.into_inner())
         } else {
@@ -727,6 +816,8 @@ pub fn plan_path(a: &CornerAnalysis, cfg: &PathConfig) -> Result<MillingPath, Pa
                 pass: k + 1,
                 kind,
                 level_mm: h,
+                axial_step: step,
+                lateral_mm: lateral,
                 pose: Isometry3::from_parts(Translation3::from(p.coords), q),
             });
         }
@@ -736,6 +827,7 @@ pub fn plan_path(a: &CornerAnalysis, cfg: &PathConfig) -> Result<MillingPath, Pa
         step_mm: step,
         levels_mm: levels,
         tool_rotation,
+        axial_steps: steps,
         feed_direction: feed,
         poses,
     })
@@ -753,8 +845,8 @@ pub fn finish_path(
     Ok((a, p))
 }
 
-/// Write the path as CSV: `pass,kind,level_mm,x_mm,y_mm,z_mm,<3 angles>` (tool pose in B, mm,
-/// degrees in `convention`: `rx_deg,ry_deg,rz_deg` or `A_deg,B_deg,C_deg`).
+/// Write the path as CSV: `pass,kind,level_mm,x_mm,y_mm,z_mm,<3 angles>,axial_step,lateral_mm`
+/// (tool pose in B, mm, degrees in `convention`: `rx_deg,ry_deg,rz_deg` or `A_deg,B_deg,C_deg`).
 pub fn write_path_csv<W: Write>(
     mut w: W,
     path: &MillingPath,
@@ -769,13 +861,16 @@ pub fn write_path_csv<W: Write>(
             EulerConvention::KukaAbc => "KUKA Rz(A)*Ry(B)*Rx(C)",
         }
     )?;
-    writeln!(w, "pass,kind,level_mm,x_mm,y_mm,z_mm,{a},{b},{c}")?;
+    writeln!(
+        w,
+        "pass,kind,level_mm,x_mm,y_mm,z_mm,{a},{b},{c},axial_step,lateral_mm"
+    )?;
     let ang = convention.angles_deg(&path.tool_rotation);
     for p in &path.poses {
         let t = p.pose.translation.vector;
         writeln!(
             w,
-            "{},{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4}",
+            "{},{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{},{:.4}",
             p.pass,
             p.kind.name(),
             p.level_mm,
@@ -784,7 +879,9 @@ pub fn write_path_csv<W: Write>(
             t.z,
             ang[0],
             ang[1],
-            ang[2]
+            ang[2],
+            p.axial_step,
+            p.lateral_mm
         )?;
     }
     w.flush()
@@ -841,8 +938,10 @@ pub struct PathReport {
     pub step_mm: f64,
     /// Levels h_k, mm.
     pub levels_mm: Vec<f64>,
-    /// Tool axes C.
-    pub tool_axes: String,
+    /// Tool frame (`spindle` or the axes C).
+    pub tool_frame: String,
+    /// Axial steps per level.
+    pub axial_steps: usize,
     /// Euler convention of `tool_angles_deg`.
     pub convention: EulerConvention,
     /// Tool orientation, degrees.
@@ -854,7 +953,7 @@ impl PathReport {
     pub fn new(
         a: &CornerAnalysis,
         p: &MillingPath,
-        tool_axes: &ToolAxes,
+        tool_frame: &ToolFrame,
         orthogonalisation: Orthogonalisation,
         convention: EulerConvention,
     ) -> Self {
@@ -884,7 +983,8 @@ impl PathReport {
             passes: p.passes,
             step_mm: p.step_mm,
             levels_mm: p.levels_mm.clone(),
-            tool_axes: tool_axes.to_text(),
+            tool_frame: tool_frame.to_text(),
+            axial_steps: p.axial_steps,
             convention,
             tool_angles_deg: convention.angles_deg(&p.tool_rotation),
         }

@@ -252,16 +252,20 @@ impl CuttingParams {
             })
         };
         if self.flutes == 0 {
-            return bad("flutes", 0.0, "at least 1");
+            return bad("number of flutes", 0.0, "at least 1");
         }
         if !(self.kt_n_per_mm2.is_finite() && self.kt_n_per_mm2 > 0.0) {
-            return bad("kt", self.kt_n_per_mm2, "a positive number (N/mm²)");
+            return bad(
+                "cutting coefficient K_t",
+                self.kt_n_per_mm2,
+                "a positive number (N/mm²)",
+            );
         }
         if !(self.kr.is_finite() && self.kr >= 0.0) {
-            return bad("kr", self.kr, "a number >= 0");
+            return bad("ratio K_r", self.kr, "a number >= 0");
         }
         if !(self.diameter_mm.is_finite() && self.diameter_mm > 0.0) {
-            return bad("diameter", self.diameter_mm, "a positive number (mm)");
+            return bad("tool diameter", self.diameter_mm, "a positive number (mm)");
         }
         Ok(())
     }
@@ -270,7 +274,7 @@ impl CuttingParams {
     pub fn immersion(&self, ae_mm: f64) -> Result<(f64, f64), CuttingError> {
         if !(ae_mm > 0.0 && ae_mm <= self.diameter_mm) {
             return Err(CuttingError::Parameter {
-                name: "radial_depth_mm",
+                name: "radial depth a_e (mm)",
                 value: ae_mm,
                 expected: "0 < a_e <= D",
             });
@@ -438,11 +442,10 @@ pub fn critical_table(
     candidates_mm: &[f64],
     sd: Option<(&crate::sd::ModalModel, &crate::sd::SdConfig)>,
 ) -> Result<Vec<CriticalRow>, CuttingError> {
-    let mut table = Vec::with_capacity(candidates_mm.len());
-    for &ae in candidates_mm {
+    let row = |ae: f64| -> Result<CriticalRow, CuttingError> {
         let p = critical_point(frf, params, ae)?;
         let zoa_rpm = p.rpm(params.flutes, 0);
-        table.push(match sd {
+        Ok(match sd {
             None => CriticalRow {
                 radial_depth_mm: ae,
                 critical_axial_mm: p.a_lim_mm,
@@ -462,9 +465,26 @@ pub fn critical_table(
                     bifurcation: Some(c.bifurcation),
                 }
             }
-        });
+        })
+    };
+    if sd.is_none() {
+        return candidates_mm.iter().map(|&ae| row(ae)).collect();
     }
-    Ok(table)
+    // Semi-discretisation rows on all cores; the costly (high-immersion) rows are spread by
+    // interleaving the candidates over the chunks.
+    let n = candidates_mm.len();
+    let threads = std::thread::available_parallelism()
+        .map_or(1, |t| t.get())
+        .clamp(1, 8);
+    let order: Vec<usize> = (0..threads).flat_map(|t| (t..n).step_by(threads)).collect();
+    let parts = crate::corner::par_chunks(n, |r| {
+        r.map(|k| (order[k], row(candidates_mm[order[k]])))
+            .collect::<Vec<_>>()
+    });
+    let mut rows: Vec<(usize, Result<CriticalRow, CuttingError>)> =
+        parts.into_iter().flatten().collect();
+    rows.sort_by_key(|r| r.0);
+    rows.into_iter().map(|r| r.1).collect()
 }
 
 /// One row of the a_crit(a_e) table.
@@ -548,12 +568,12 @@ pub fn check_choice_inputs(
 ) -> Result<(), CuttingError> {
     if !(safety.is_finite() && safety >= 1.0) {
         return Err(CuttingError::Parameter {
-            name: "safety",
+            name: "safety factor S",
             value: safety,
             expected: "a factor >= 1 (a_p <= a_crit / S)",
         });
     }
-    for (name, v) in [("width", width_mm), ("depth", total_depth_mm)] {
+    for (name, v) in [("width w", width_mm), ("depth z", total_depth_mm)] {
         if !(v.is_finite() && v > 0.0) {
             return Err(CuttingError::Parameter {
                 name,
@@ -564,7 +584,7 @@ pub fn check_choice_inputs(
     }
     if candidates_mm.is_empty() {
         return Err(CuttingError::Parameter {
-            name: "candidates",
+            name: "number of candidate radial depths",
             value: 0.0,
             expected: "at least one radial depth",
         });

@@ -137,7 +137,7 @@ pub enum CalibrationError {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PathError {
     /// A parameter is out of range.
-    #[error("invalid parameter `{name}` = {value}: expected {expected}")]
+    #[error("invalid {name} = {value}: expected {expected}")]
     Parameter {
         /// Parameter name.
         name: &'static str,
@@ -199,7 +199,7 @@ pub enum PathError {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum CuttingError {
     /// A parameter is out of range.
-    #[error("invalid parameter `{name}` = {value}: expected {expected}")]
+    #[error("invalid {name} = {value}: expected {expected}")]
     Parameter {
         /// Parameter name.
         name: &'static str,

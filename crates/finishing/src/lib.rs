@@ -16,6 +16,8 @@
 //!   [`sd`]: the semi-discretisation check of the same model;
 //!   [`plot`]: the SVG lobe diagram;
 //! - [`euler`]: Stäubli XYZ and KUKA ABC Euler angles at the edges;
+//! - [`program`]: the KUKA KRL milling program;
+//! - [`stream`]: scanner invalid-point markers, time-stamped profile and pose streams;
 //! - [`synth`]: synthetic data with a known ground truth.
 //!
 //! **Units and frames.** Lengths are mm and angles radians inside; angles are degrees only at the
@@ -33,8 +35,10 @@ pub mod euler;
 pub mod fit;
 pub mod plot;
 pub mod profile;
+pub mod program;
 pub mod scan;
 pub mod sd;
+pub mod stream;
 pub mod synth;
 
 pub use calib::{HandEye, HandEyeFile};

@@ -128,9 +128,9 @@ fn fit_direction(freq: &[f64], g: &[Complex<f64>]) -> Result<Vec<Mode>, String> 
             // Normal equations of k − mω² = Re(1/h) and cω = Im(1/h).
             let (mut s11, mut s12, mut s22, mut b1, mut b2, mut cn, mut cd) =
                 (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
-            for i in lo..=hi {
+            for (i, &gi) in g.iter().enumerate().take(hi + 1).skip(lo) {
                 let om = w(i);
-                let mut h = g[i];
+                let mut h = gi;
                 if pass > 0 {
                     for (o, p) in kmc.iter().enumerate() {
                         if o != q {
@@ -250,7 +250,7 @@ impl SdSystem {
         let (phi_st, phi_ex) = params.immersion(ae_mm)?;
         if intervals < 4 {
             return Err(CuttingError::Parameter {
-                name: "intervals",
+                name: "number of intervals m",
                 value: intervals as f64,
                 expected: "at least 4 intervals per tooth period",
             });
@@ -324,6 +324,30 @@ impl SdSystem {
     /// The spectral radius of the monodromy matrix at spindle speed `rpm` and axial depth
     /// `ap_mm`, and the kind of its largest eigenvalue.
     pub fn spectral_radius(&self, rpm: f64, ap_mm: f64) -> (f64, Bifurcation) {
+        let phi = self.monodromy(rpm, ap_mm);
+        let d = phi.nrows();
+        let best = if d > ARNOLDI_ABOVE {
+            arnoldi_dominant(&phi, ARNOLDI_STEPS).or_else(|| dense_dominant(phi))
+        } else {
+            dense_dominant(phi)
+        };
+        let Some(best) = best else {
+            return (f64::INFINITY, Bifurcation::Hopf);
+        };
+        let mu = best.1;
+        let kind = if mu.im.abs() > 1e-6 * mu.norm() {
+            Bifurcation::Hopf
+        } else if mu.re < 0.0 {
+            Bifurcation::Flip
+        } else {
+            Bifurcation::Fold
+        };
+        (best.0, kind)
+    }
+
+    /// The monodromy matrix Φ over one tooth period at `rpm` and `ap_mm` (state: the modal
+    /// coordinates and velocities, then the delayed displacement samples the cut uses).
+    pub fn monodromy(&self, rpm: f64, ap_mm: f64) -> DMatrix<f64> {
         let n2 = 2 * self.n;
         let m = self.intervals;
         let nf = self.params.flutes as f64;
@@ -344,12 +368,6 @@ impl SdSystem {
         for i in 0..n2 {
             z[(i, i)] = 1.0;
         }
-        let prev = |k: usize| {
-            let mut p = DMatrix::<f64>::zeros(2, d);
-            p[(0, n2 + 2 * k)] = 1.0;
-            p[(1, n2 + 2 * k + 1)] = 1.0;
-            p
-        };
         let mut rec: Vec<DMatrix<f64>> = Vec::with_capacity(nprev);
         let mut aug = DMatrix::<f64>::zeros(n2 + 2, n2 + 2);
         for i in 0..c {
@@ -361,21 +379,28 @@ impl SdSystem {
             aug.fill(0.0);
             aug.view_mut((0, 0), (n2, n2)).copy_from(&(a_i * dt));
             aug.view_mut((0, n2), (n2, 2)).copy_from(&(-&bh * dt));
-            let e = aug.exp();
-            let p = e.view((0, 0), (n2, n2)).into_owned();
-            let w = e.view((0, n2), (n2, 2)).into_owned();
-            let next = if full && i + 1 == m {
-                rec[0].clone()
-            } else {
-                prev(i + 1)
+            let e = expm(&aug);
+            let p = e.view((0, 0), (n2, n2));
+            let w = e.view((0, n2), (n2, 2)) * 0.5;
+            // z ← P z + W ½(r_{i−m} + r_{i−m+1}): the delayed samples are unit columns of the
+            // state, except r_m = r_0 of this period in the full case.
+            let mut next = p * &z;
+            let mut add_unit = |k: usize| {
+                let mut cols = next.view_mut((0, n2 + 2 * k), (n2, 2));
+                cols += &w;
             };
-            let delayed = (prev(i) + next) * 0.5;
-            z = p * &z + w * delayed;
+            add_unit(i);
+            if full && i + 1 == m {
+                next += &w * &rec[0];
+            } else {
+                add_unit(i + 1);
+            }
+            z = next;
             rec.push(r_i);
         }
         if !full {
             rec.push(&self.s * &z);
-            let rest = (&self.a0 * (dt * (m - c) as f64)).exp();
+            let rest = expm(&(&self.a0 * (dt * (m - c) as f64)));
             z = rest * z;
         }
         let mut phi = DMatrix::<f64>::zeros(d, d);
@@ -383,29 +408,7 @@ impl SdSystem {
         for (k, r) in rec.iter().enumerate() {
             phi.view_mut((n2 + 2 * k, 0), (2, d)).copy_from(r);
         }
-        let eig = Schur::try_new(phi, 1e-13, 5000).map(|s| s.complex_eigenvalues());
-        let Some(eig) = eig else {
-            return (f64::INFINITY, Bifurcation::Hopf);
-        };
-        let mut best = (0.0, Complex::new(0.0, 0.0));
-        for v in eig.iter() {
-            if v.norm() > best.0 {
-                best = (v.norm(), *v);
-            }
-        }
-        let mu = best.1;
-        let kind = if mu.im.abs() > 1e-6 * mu.norm() {
-            Bifurcation::Hopf
-        } else if mu.re < 0.0 {
-            Bifurcation::Flip
-        } else {
-            Bifurcation::Fold
-        };
-        (best.0, kind)
-    }
-
-    fn stable(&self, rpm: f64, ap: f64) -> bool {
-        self.spectral_radius(rpm, ap).0 < 1.0
+        phi
     }
 
     /// The stability limit at one spindle speed, mm: the lowest depth found unstable, starting
@@ -477,6 +480,102 @@ impl SdSystem {
     }
 }
 
+/// The matrix exponential by a Taylor series (error below 1e-16 for norms ≤ 0.5) with scaling
+/// and squaring: the interval matrices here are small (6 × 6 for two modes) and of modest norm.
+fn expm(a: &DMatrix<f64>) -> DMatrix<f64> {
+    let n = a.nrows();
+    let norm = (0..n)
+        .map(|j| a.column(j).iter().map(|v| v.abs()).sum::<f64>())
+        .fold(0.0, f64::max);
+    let sq = if norm > 0.5 {
+        (norm / 0.5).log2().ceil() as i32
+    } else {
+        0
+    };
+    let b = a / 2f64.powi(sq);
+    let mut term = DMatrix::<f64>::identity(n, n);
+    let mut sum = term.clone();
+    for k in 1..=18 {
+        term = &term * &b / k as f64;
+        sum += &term;
+        if term.amax() < 1e-17 * sum.amax() {
+            break;
+        }
+    }
+    for _ in 0..sq {
+        sum = &sum * &sum;
+    }
+    sum
+}
+
+/// Monodromy matrices larger than this use [`arnoldi_dominant`] (checked, with the dense Schur
+/// decomposition as the fallback).
+const ARNOLDI_ABOVE: usize = 48;
+/// Krylov dimension of [`arnoldi_dominant`].
+const ARNOLDI_STEPS: usize = 36;
+
+/// The eigenvalue of largest modulus by the real Schur decomposition, with its modulus.
+fn dense_dominant(phi: DMatrix<f64>) -> Option<(f64, Complex<f64>)> {
+    let eig = Schur::try_new(phi, 1e-13, 5000)?.complex_eigenvalues();
+    eig.iter()
+        .map(|v| (v.norm(), *v))
+        .max_by(|a, b| a.0.total_cmp(&b.0))
+}
+
+/// The eigenvalue of largest modulus by `k` Arnoldi steps (twice-orthogonalised Gram–Schmidt)
+/// from a fixed start vector, accepted only if its Ritz residual `β_k |y_k|/|y|` is below
+/// 1e-9 (y from inverse iteration on the Hessenberg matrix); None otherwise.
+fn arnoldi_dominant(phi: &DMatrix<f64>, k: usize) -> Option<(f64, Complex<f64>)> {
+    use nalgebra::DVector;
+    let d = phi.nrows();
+    let k = k.min(d);
+    let mut v: Vec<DVector<f64>> = Vec::with_capacity(k + 1);
+    let mut h = DMatrix::<f64>::zeros(k + 1, k);
+    let mut v0 = DVector::from_fn(d, |i, _| 1.0 + 0.37 * ((i * 7919 % 101) as f64 / 101.0));
+    v0 /= v0.norm();
+    v.push(v0);
+    let scale = phi.norm().max(1e-300);
+    let mut m = k;
+    let mut beta = 0.0;
+    for j in 0..k {
+        let mut w = phi * &v[j];
+        for _ in 0..2 {
+            for (i, vi) in v.iter().enumerate().take(j + 1) {
+                let c = vi.dot(&w);
+                h[(i, j)] += c;
+                w.axpy(-c, vi, 1.0);
+            }
+        }
+        beta = w.norm();
+        h[(j + 1, j)] = beta;
+        if beta <= 1e-13 * scale {
+            m = j + 1;
+            beta = 0.0;
+            break;
+        }
+        v.push(w / beta);
+    }
+    let hm = h.view((0, 0), (m, m)).into_owned();
+    let (rho, theta) = dense_dominant(hm.clone())?;
+    if beta == 0.0 {
+        return Some((rho, theta));
+    }
+    let shift = theta * (1.0 + 1e-10) + Complex::new(1e-14, 1e-14);
+    let hc = hm.map(|x| Complex::new(x, 0.0)) - DMatrix::<Complex<f64>>::identity(m, m) * shift;
+    let lu = hc.lu();
+    let mut y = DMatrix::<Complex<f64>>::from_element(m, 1, Complex::new(1.0, 0.0));
+    for _ in 0..3 {
+        y = lu.solve(&y)?;
+        let n = y.norm();
+        if !(n.is_finite() && n > 0.0) {
+            return None;
+        }
+        y /= Complex::new(n, 0.0);
+    }
+    let residual = beta * y[(m - 1, 0)].norm();
+    (residual <= 1e-9).then_some((rho, theta))
+}
+
 /// The critical depth of a radial depth over a spindle-speed range.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct SdCritical {
@@ -492,7 +591,7 @@ fn speed_grid(flutes: u32, cfg: &SdConfig) -> Result<Vec<f64>, CuttingError> {
     let (lo, hi) = cfg.spindle_range_rpm;
     if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && hi > lo) {
         return Err(CuttingError::Parameter {
-            name: "spindle range",
+            name: "spindle-speed range lower end",
             value: lo,
             expected: "0 < lo < hi (rev/min)",
         });
@@ -615,4 +714,45 @@ pub fn sd_lobe(
         out.push((n, a));
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cutting::MillingMode;
+
+    #[test]
+    fn arnoldi_agrees_with_the_dense_eigenvalues() {
+        let frf = crate::synth::spec_frf(2.0);
+        let p = CuttingParams {
+            flutes: 4,
+            kt_n_per_mm2: 796.0,
+            kr: 0.212,
+            diameter_mm: 6.0,
+            mode: MillingMode::Down,
+        };
+        let m = fit_modes(&frf).unwrap();
+        let mut used = 0;
+        for ae in [2.0, 3.0, 6.0] {
+            let s = SdSystem::new(&m, &p, ae, 60).unwrap();
+            for (rpm, a) in [
+                (4100.0, 0.5),
+                (6050.0, 0.95),
+                (9814.0, 0.37),
+                (15000.0, 3.0),
+            ] {
+                let phi = s.monodromy(rpm, a);
+                assert!(phi.nrows() > ARNOLDI_ABOVE);
+                let dense = dense_dominant(phi.clone()).unwrap().0;
+                if let Some((r, _)) = arnoldi_dominant(&phi, ARNOLDI_STEPS) {
+                    used += 1;
+                    assert!(
+                        (r - dense).abs() < 1e-9,
+                        "a_e {ae}, {rpm} rpm, {a} mm: {r} vs {dense}"
+                    );
+                }
+            }
+        }
+        assert!(used >= 10, "Arnoldi accepted only {used} of 12");
+    }
 }

@@ -425,13 +425,21 @@ impl CornerSetup {
         (1.0 - bump) * base + bump * self.flash_height_mm * amp
     }
 
+    /// The flange pose F → B with the laser at `y_mm` along the corner (the scan start is 0).
+    pub fn flange_at(&self, y_mm: f64) -> Isometry3<f64> {
+        let s2 = std::f64::consts::SQRT_2;
+        let xh = Vector3::new(-1.0, 0.0, 1.0) / s2;
+        let zh = Vector3::new(-1.0, 0.0, -1.0) / s2;
+        let r_part_l = Rotation3::from_basis_unchecked(&[xh, Vector3::y(), zh]);
+        let o = Vector3::new(self.standoff_mm / s2, y_mm, self.standoff_mm / s2);
+        self.part_pose * iso(&r_part_l, &o) * self.hand_eye.isometry().inverse()
+    }
+
     /// Generate the scan (profiles in scan order) and its ground truth.
     pub fn generate<R: Rng>(&self, rng: &mut R) -> (Vec<Profile>, CornerTruth) {
         let s2 = std::f64::consts::SQRT_2;
         let xh = Vector3::new(-1.0, 0.0, 1.0) / s2;
         let zh = Vector3::new(-1.0, 0.0, -1.0) / s2;
-        let r_part_l = Rotation3::from_basis_unchecked(&[xh, Vector3::y(), zh]);
-        let x_inv = self.hand_eye.isometry().inverse();
         let ns = self.side_normal_part();
         let n = self.n_profiles();
         let m = self.points_per_profile;
@@ -446,8 +454,7 @@ impl CornerSetup {
         for k in 0..n {
             let y = k as f64 * self.pitch_mm;
             let o = Vector3::new(self.standoff_mm / s2, y, self.standoff_mm / s2);
-            let t_part_l = iso(&r_part_l, &o);
-            let flange = self.part_pose * t_part_l * x_inv;
+            let flange = self.flange_at(y);
             let (ripple, amp) = self.along(y);
             let mut points = Vec::with_capacity(m);
             for (j, last) in last_spike.iter_mut().enumerate() {
@@ -556,6 +563,15 @@ pub fn spec_frf(df_hz: f64) -> crate::cutting::Frf {
     crate::cutting::Frf::from_modes(&[m], &[m], 1.0, 5000.0, df_hz)
 }
 
+/// Length of the time-stamped example scan (`corner-stream.csv`), mm.
+pub const STREAM_LENGTH_MM: f64 = 20.0;
+/// Scanning speed of the time-stamped example, mm/s (the paper's 25 mm/s).
+pub const STREAM_SPEED_MM_S: f64 = 25.0;
+/// Profile rate of the time-stamped example, Hz (the paper's sensor: 300 Hz).
+pub const STREAM_PROFILE_HZ: f64 = 300.0;
+/// Pose period of the example's robot pose stream, s (a KUKA RSI cycle of 12 ms).
+pub const STREAM_POSE_PERIOD_S: f64 = 0.012;
+
 /// Sizes and seed of the example data set written by [`write_example`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct ExampleOptions {
@@ -613,6 +629,7 @@ pub struct ExampleTruth {
 
 /// Write the example data set into `dir` (created if needed): `sphere-translations.csv`,
 /// `sphere-rotations.csv`, `sphere-validation.csv`, `corner-scan.csv`, `frf.csv`,
+/// `corner-stream.csv` and `robot-poses.csv` (a time-stamped scan and the robot's pose stream),
 /// `calibration-true.json` and `truth.json`. Returns the files written with their sizes in bytes.
 pub fn write_example(
     dir: &std::path::Path,
@@ -679,6 +696,48 @@ pub fn write_example(
             f,
             "{}",
             serde_json::to_string_pretty(&v).map_err(std::io::Error::other)?
+        )
+    })?;
+    // Time-stamped streams: a 20 mm corner scan at 300 Hz and 25 mm/s (0.083 mm apart, 320
+    // pixels), the flange poses every 12 ms from 0.1 s before the first profile.
+    let stream_setup = CornerSetup {
+        length_mm: STREAM_LENGTH_MM,
+        pitch_mm: STREAM_SPEED_MM_S / STREAM_PROFILE_HZ,
+        points_per_profile: 320,
+        flash_peak_mm: 12.0,
+        ..CornerSetup::default()
+    };
+    let (sp, _) = stream_setup.generate(&mut rng);
+    let t_first = 0.1;
+    let timed: Vec<(f64, &Profile)> = sp
+        .iter()
+        .enumerate()
+        .map(|(k, p)| (t_first + k as f64 / STREAM_PROFILE_HZ, p))
+        .collect();
+    let t_end = t_first + STREAM_LENGTH_MM / STREAM_SPEED_MM_S + 0.1;
+    let n_poses = (t_end / STREAM_POSE_PERIOD_S).ceil() as usize + 1;
+    let pose_stream = crate::stream::PoseStream {
+        time_s: (0..n_poses)
+            .map(|i| i as f64 * STREAM_POSE_PERIOD_S)
+            .collect(),
+        poses: (0..n_poses)
+            .map(|i| {
+                let t = i as f64 * STREAM_POSE_PERIOD_S;
+                stream_setup.flange_at(STREAM_SPEED_MM_S * (t - t_first))
+            })
+            .collect(),
+    };
+    out("corner-stream.csv", &|p| {
+        crate::stream::write_profile_stream(
+            std::io::BufWriter::new(std::fs::File::create(p)?),
+            &timed,
+        )
+    })?;
+    out("robot-poses.csv", &|p| {
+        crate::stream::write_pose_stream(
+            std::io::BufWriter::new(std::fs::File::create(p)?),
+            &pose_stream,
+            conv,
         )
     })?;
     let truth = ExampleTruth {

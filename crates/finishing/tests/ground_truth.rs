@@ -635,10 +635,15 @@ fn t5_depth_choice_and_svg() {
         axial_mm: c.axial_depth_mm,
         table: &c.table,
         required_mm: 3.0,
+        method: finishing::cutting::StabilityMethod::Zoa,
+        sd_boundary: None,
+        spindle_range_rpm: None,
     })
     .unwrap();
     assert!(svg.starts_with("<svg") || svg.contains("<svg"));
-    assert!(svg.contains("absolute limit") && svg.contains("<polyline"));
+    assert!(
+        svg.contains("critical depth") && svg.contains("<polyline") && svg.contains("<polygon")
+    );
 }
 
 /// Speed of the k = 0 lobe's minimum for the T5 slot, computed here from the SDOF closed form
@@ -740,7 +745,7 @@ fn time_domain_growth(ae_mm: f64, rpm: f64, ap_mm: f64) -> f64 {
     let periods = 160;
     let mut amp = vec![0.0f64; periods];
     let mut t = 0.0;
-    for p in 0..periods {
+    for peak in amp.iter_mut() {
         let mut next = vec![[0.0f64; 2]; steps + 1];
         next[0] = [s[0], s[1]];
         for i in 0..steps {
@@ -755,7 +760,7 @@ fn time_domain_growth(ae_mm: f64, rpm: f64, ap_mm: f64) -> f64 {
             s = [0, 1, 2, 3].map(|q| s[q] + h / 6.0 * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q]));
             t += h;
             next[i + 1] = [s[0], s[1]];
-            amp[p] = amp[p].max(s[0].hypot(s[1]));
+            *peak = peak.max(s[0].hypot(s[1]));
         }
         hist = next;
     }
