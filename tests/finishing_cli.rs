@@ -49,6 +49,34 @@ fn committed_data() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("crates/finishing/data")
 }
 
+/// `finish-path` with the example's d = 0.5 mm and w = 20 mm, output `out`, then `extra`.
+fn finish_path(scan: &str, cal: &str, out: &Path, extra: &[&str]) -> Output {
+    let mut a = vec![
+        "finish-path",
+        "--scan",
+        scan,
+        "--calibration",
+        cal,
+        "--depth",
+        "0.5",
+        "--width",
+        "20",
+        "-o",
+        s(out),
+    ];
+    a.extend_from_slice(extra);
+    run(&a)
+}
+
+fn stdout_of(out: Output) -> String {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
 /// calibrate → finish-path on a data directory; checks against its truth.json.
 fn pipeline(data: &Path, work: &Path, extra_cal: &[&str]) {
     let truth = json(&data.join("truth.json"));
@@ -80,23 +108,12 @@ fn pipeline(data: &Path, work: &Path, extra_cal: &[&str]) {
 
     let path = work.join("path.csv");
     let rep = work.join("path.json");
-    let stdout = ok(&[
-        "finish-path",
-        "--scan",
+    let stdout = stdout_of(finish_path(
         s(&data.join("corner-scan.csv")),
-        "--calibration",
         s(&cal),
-        "--depth",
-        "0.5",
-        "--width",
-        "20",
-        "--radial-depth",
-        "0.5",
-        "--out",
-        s(&path),
-        "--report",
-        s(&rep),
-    ]);
+        &path,
+        &["--radial-depth", "0.5", "--report", s(&rep)],
+    ));
     assert!(stdout.contains("6 passes"), "{stdout}");
     let r = json(&rep);
     assert!((r["depth_of_cut_mm"].as_f64().unwrap() - 3.0).abs() < 0.05);
@@ -305,5 +322,347 @@ fn bad_inputs_name_file_line_and_field() {
     assert!(
         err.contains("frf.csv:3") && err.contains("freq_hz"),
         "{err}"
+    );
+}
+
+fn data(name: &str) -> String {
+    s(&committed_data().join(name)).to_string()
+}
+
+/// R from three angles, written here: Stäubli Rx·Ry·Rz or KUKA Rz(A)·Ry(B)·Rx(C), degrees.
+fn rot(kuka: bool, a: [f64; 3]) -> [[f64; 3]; 3] {
+    let [a, b, c] = a.map(f64::to_radians);
+    let rx = |t: f64| {
+        [
+            [1.0, 0.0, 0.0],
+            [0.0, t.cos(), -t.sin()],
+            [0.0, t.sin(), t.cos()],
+        ]
+    };
+    let ry = |t: f64| {
+        [
+            [t.cos(), 0.0, t.sin()],
+            [0.0, 1.0, 0.0],
+            [-t.sin(), 0.0, t.cos()],
+        ]
+    };
+    let rz = |t: f64| {
+        [
+            [t.cos(), -t.sin(), 0.0],
+            [t.sin(), t.cos(), 0.0],
+            [0.0, 0.0, 1.0],
+        ]
+    };
+    let mul = |p: [[f64; 3]; 3], q: [[f64; 3]; 3]| {
+        let mut r = [[0.0; 3]; 3];
+        for i in 0..3 {
+            for j in 0..3 {
+                r[i][j] = (0..3).map(|k| p[i][k] * q[k][j]).sum();
+            }
+        }
+        r
+    };
+    if kuka {
+        mul(mul(rz(a), ry(b)), rx(c))
+    } else {
+        mul(mul(rx(a), ry(b)), rz(c))
+    }
+}
+
+fn calibrate_committed(work: &Path) -> PathBuf {
+    let cal = work.join("calib.json");
+    ok(&[
+        "calibrate",
+        "--translations",
+        &data("sphere-translations.csv"),
+        "--rotations",
+        &data("sphere-rotations.csv"),
+        "-o",
+        s(&cal),
+    ]);
+    cal
+}
+
+#[test]
+fn quick_start_runs_to_a_krl_program_that_matches_the_path() {
+    let work = tempfile::tempdir().unwrap();
+    let w = work.path();
+    let cal = calibrate_committed(w);
+    let cut = w.join("cutting.json");
+    ok(&[
+        "cutting",
+        "--frf",
+        &data("frf.csv"),
+        "--kt",
+        "796",
+        "--kr",
+        "0.212",
+        "--width",
+        "20",
+        "--depth",
+        "3",
+        "--ae-step",
+        "0.25",
+        "--ae-max",
+        "1",
+        "-o",
+        s(&cut),
+    ]);
+    let c = json(&cut);
+    assert_eq!(c["method"], "sd");
+    let rpm = c["spindle_rpm"].as_f64().unwrap();
+    assert!((4000.0..=16000.0).contains(&rpm), "{rpm}");
+    let steps = c["axial_steps"].as_u64().unwrap();
+    assert!(
+        steps >= 2,
+        "w = 20 mm does not fit under a_crit / 1.5: {steps}"
+    );
+    let (path, krl, rep) = (w.join("path.csv"), w.join("path.src"), w.join("path.json"));
+    let stdout = stdout_of(finish_path(
+        &data("corner-scan.csv"),
+        s(&cal),
+        &path,
+        &["--cutting", s(&cut), "--report", s(&rep), "--krl", s(&krl)],
+    ));
+    assert!(stdout.contains("KRL program"), "{stdout}");
+    let r = json(&rep);
+    assert_eq!(r["axial_steps"].as_u64().unwrap(), steps);
+    let ae = c["radial_depth_mm"].as_f64().unwrap();
+    let passes = r["passes"].as_u64().unwrap();
+    assert_eq!(passes, ((3.0 - 0.05) / ae).ceil() as u64, "a_e {ae}");
+
+    // The path CSV (Stäubli angles) and the program (KUKA A, B, C), read back independently.
+    let csv = std::fs::read_to_string(&path).unwrap();
+    let rows: Vec<Vec<String>> = csv
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .skip(1)
+        .map(|l| l.split(',').map(str::to_string).collect())
+        .collect();
+    let prog = std::fs::read_to_string(&krl).unwrap();
+    assert!(prog.contains("DEF path( )") && prog.trim_end().ends_with("END"));
+    assert!(prog.contains("$TOOL = TOOL_DATA[1]") && prog.contains("$BASE = $ROBROOT"));
+    assert!(prog.contains("$VEL.CP = 0.0600"), "feed 60 mm/s");
+    assert!(prog.contains(&format!("$ANOUT[1] = {:.4}", rpm / 16000.0)));
+    let field = |t: &str, k: &str| -> f64 {
+        let i = t.find(&format!("{k} ")).unwrap() + k.len() + 1;
+        t[i..]
+            .split([',', '}'])
+            .next()
+            .unwrap()
+            .trim()
+            .parse()
+            .unwrap()
+    };
+    let lins: Vec<&str> = prog.lines().filter(|l| l.starts_with("LIN {")).collect();
+    assert_eq!(lins.len(), rows.len());
+    assert_eq!(lins.len() as u64, 6 * passes * steps);
+    assert!(prog.lines().any(|l| l.starts_with("PTP {")));
+    let ns = vec3(&r["side_normal"]);
+    for (l, row) in lins.iter().zip(&rows) {
+        assert!(l.ends_with(&format!("; {}", row[1])), "{l} vs {row:?}");
+        let v: Vec<f64> = row[3..9].iter().map(|x| x.parse().unwrap()).collect();
+        for (k, name) in ["X", "Y", "Z"].iter().enumerate() {
+            assert!(
+                (field(l, name) - v[k]).abs() < 2e-4,
+                "{l}: {name} vs {}",
+                v[k]
+            );
+        }
+        let abc = [field(l, "A"), field(l, "B"), field(l, "C")];
+        assert!(abc[1].abs() < 60.0, "B = {} near the singularity", abc[1]);
+        let rk = rot(true, abc);
+        let rs = rot(false, [v[3], v[4], v[5]]);
+        for i in 0..3 {
+            for j in 0..3 {
+                assert!((rk[i][j] - rs[i][j]).abs() < 1e-5, "{l} vs {row:?}");
+            }
+            // Tool z along the spindle axis, -n_s.
+            assert!(
+                (rk[i][2] + ns[i]).abs() < 1e-4,
+                "tool z {:?} vs -n_s {ns:?}",
+                rk
+            );
+        }
+    }
+}
+
+#[test]
+fn calibrate_rejects_a_wrong_y_sign_and_finish_path_refuses_a_forced_file() {
+    let work = tempfile::tempdir().unwrap();
+    let cal = work.path().join("bad.json");
+    let args = [
+        "calibrate",
+        "--translations",
+        &data("sphere-translations.csv"),
+        "--rotations",
+        &data("sphere-rotations.csv"),
+        "--y-sign",
+        "negative",
+        "-o",
+        s(&cal),
+    ];
+    let err = fail(&args);
+    assert!(
+        err.contains("reflection") && err.contains("--y-sign positive"),
+        "{err}"
+    );
+    assert!(!cal.exists(), "nothing written without --force");
+    let mut forced = args.to_vec();
+    forced.push("--force");
+    ok(&forced);
+    let c = json(&cal);
+    assert_eq!(c["quality"]["accepted"], false);
+    let (scan, pcsv) = (data("corner-scan.csv"), work.path().join("p.csv"));
+    let fp = |extra: &[&str]| {
+        let mut a = vec!["--radial-depth", "0.5"];
+        a.extend_from_slice(extra);
+        finish_path(&scan, s(&cal), &pcsv, &a)
+    };
+    let out = fp(&[]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("rejected"), "{err}");
+    // With --force it is used (and the corner analysis fails or not, but not on the check).
+    let out = fp(&["--force"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("using the rejected calibration"), "{err}");
+}
+
+#[test]
+fn cutting_refuses_an_frf_in_mm_per_n_and_sd_rows_carry_speeds() {
+    let work = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(committed_data().join("frf.csv")).unwrap();
+    let mm: Vec<String> = text
+        .lines()
+        .map(|l| {
+            if l.starts_with('#') || l.starts_with("freq") {
+                return l.to_string();
+            }
+            let v: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
+            format!(
+                "{},{},{},{},{}",
+                v[0],
+                v[1] * 1e3,
+                v[2] * 1e3,
+                v[3] * 1e3,
+                v[4] * 1e3
+            )
+        })
+        .collect();
+    let bad = work.path().join("frf-mm.csv");
+    std::fs::write(&bad, mm.join("\n")).unwrap();
+    let base = [
+        "--kt", "796", "--kr", "0.212", "--width", "2", "--depth", "3",
+    ];
+    let mut a = vec!["cutting", "--frf", s(&bad), "--method", "zoa"];
+    a.extend_from_slice(&base);
+    let err = fail(&a);
+    assert!(err.contains("frf-mm.csv") && err.contains("mm/N"), "{err}");
+    a.push("--force");
+    ok(&a);
+
+    let out = work.path().join("sd.json");
+    let frf = data("frf.csv");
+    let mut a = vec![
+        "cutting",
+        "--frf",
+        &frf,
+        "--ae-step",
+        "0.05",
+        "--ae-max",
+        "0.1",
+        "-o",
+        s(&out),
+    ];
+    a.extend_from_slice(&base);
+    ok(&a);
+    let c = json(&out);
+    assert_eq!(c["method"], "sd");
+    let rows = c["table"].as_array().unwrap();
+    assert_eq!(rows.len(), 2);
+    assert_eq!(rows[0]["radial_depth_mm"].as_f64().unwrap(), 0.05);
+    for r in rows {
+        let n = r["spindle_rpm"].as_f64().unwrap();
+        assert!((4000.0..=16000.0).contains(&n), "{r}");
+        let (sd, zoa) = (
+            r["critical_axial_mm"].as_f64().unwrap(),
+            r["zoa_critical_axial_mm"].as_f64().unwrap(),
+        );
+        assert!(sd < zoa, "{r}");
+    }
+    // The audit's figures at a_e = 0.05: about 22.7 mm against the zero-order 33.8 mm.
+    let sd = rows[0]["critical_axial_mm"].as_f64().unwrap();
+    assert!((sd / 22.7 - 1.0).abs() < 0.01, "{sd}");
+}
+
+#[test]
+fn time_stamped_streams_and_scanner_invalid_markers() {
+    let work = tempfile::tempdir().unwrap();
+    let w = work.path();
+    let cal = data("calibration-true.json");
+    let pcsv = w.join("p.csv");
+    let fp = |scan: &str, extra: &[&str]| {
+        let mut a = vec!["--radial-depth", "0.5", "--spike-step", "0.2"];
+        a.extend_from_slice(extra);
+        finish_path(scan, &cal, &pcsv, &a)
+    };
+    let stream = data("corner-stream.csv");
+    let poses = data("robot-poses.csv");
+    let out = fp(&stream, &["--poses", &poses]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        stdout.contains("matched 241 profiles") && stdout.contains("6 passes"),
+        "{stdout}"
+    );
+    let h = |t: &str| -> f64 {
+        let i = t.find("h_f = ").unwrap() + 6;
+        t[i..].split(' ').next().unwrap().parse().unwrap()
+    };
+    assert!((h(&stdout) - 2.5).abs() < 0.03, "{stdout}");
+    let out = fp(&stream, &[]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("--poses"), "{err}");
+    // A pose stream that ends early: the profiles after it are named.
+    let text = std::fs::read_to_string(&poses).unwrap();
+    let short: Vec<&str> = text.lines().take(40).collect();
+    let sp = w.join("short-poses.csv");
+    std::fs::write(&sp, short.join("\n")).unwrap();
+    let out = fp(&stream, &["--poses", s(&sp)]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success()
+            && err.contains("corner-stream.csv:")
+            && err.contains("outside the pose stream"),
+        "{err}"
+    );
+    // Scanner sentinels: the same result as NaN when marked, a different one when not.
+    let scan = std::fs::read_to_string(committed_data().join("corner-scan.csv")).unwrap();
+    let (mut with_nan, mut with_sentinel) = (Vec::new(), Vec::new());
+    for (i, l) in scan.lines().enumerate() {
+        if i > 2 && i % 7 == 0 {
+            let cut = l.rsplitn(3, ',').nth(2).unwrap();
+            with_nan.push(format!("{cut},nan,nan"));
+            with_sentinel.push(format!("{cut},-99999.9999,-99999.9999"));
+        } else {
+            with_nan.push(l.to_string());
+            with_sentinel.push(l.to_string());
+        }
+    }
+    let (pn, ps) = (w.join("nan.csv"), w.join("sentinel.csv"));
+    std::fs::write(&pn, with_nan.join("\n")).unwrap();
+    std::fs::write(&ps, with_sentinel.join("\n")).unwrap();
+    let a = fp(s(&pn), &[]);
+    let b = fp(s(&ps), &["--invalid-marker", "-99999.9999"]);
+    assert!(a.status.success() && b.status.success());
+    assert_eq!(a.stdout, b.stdout);
+    let c = fp(s(&ps), &[]);
+    assert_ne!(
+        a.stdout, c.stdout,
+        "the sentinel points count when not marked"
     );
 }

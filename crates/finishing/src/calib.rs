@@ -1220,7 +1220,7 @@ pub fn read_calibration_json(
 #[derive(Debug, thiserror::Error)]
 pub enum CalibrationFileError {
     /// I/O.
-    #[error("{file}: cannot read: {source}")]
+    #[error("{file}: cannot read")]
     Io {
         /// The file.
         file: std::path::PathBuf,

@@ -685,6 +685,10 @@ fn t5_lobe_speeds_match_an_independent_closed_form() {
         c.a_lim_mm
     );
     let n = c.rpm(4, 0);
+    eprintln!(
+        "slot: a_crit {:.4} mm at {n:.1} rpm (k = 0); independent {a_ref:.4} mm at {n_ref:.1} rpm",
+        c.a_lim_mm
+    );
     assert!(
         (n / n_ref - 1.0).abs() < 0.01,
         "k = 0 lobe minimum at {n} rpm, independent {n_ref}"
@@ -790,6 +794,7 @@ fn t5_semi_discretisation_against_zero_order_and_time_domain() {
     let hopf = (0..=8)
         .map(|i| sys.limit_at(n2 * (1.0 - 0.005 * i as f64), z03, 1e-3))
         .fold(f64::INFINITY, f64::min);
+    eprintln!("a_e 0.3: SD Hopf lobe minimum near the zero-order lobe k = 2: {hopf:.3} mm");
     assert!(
         (hopf / z03 - 1.0).abs() < 0.02,
         "SD Hopf lobe {hopf} vs zero-order {z03}"
@@ -802,9 +807,77 @@ fn t5_semi_discretisation_against_zero_order_and_time_domain() {
     for (ae, c) in [(0.05, sd005), (0.3, sd03)] {
         let below = time_domain_growth(ae, c.spindle_rpm, 0.96 * c.axial_mm);
         let above = time_domain_growth(ae, c.spindle_rpm, 1.04 * c.axial_mm);
+        eprintln!(
+            "a_e {ae}: time-domain growth per period {below:.4} at 0.96 a_crit, {above:.4} at 1.04 a_crit"
+        );
         assert!(
             below < 1.0 && above > 1.0,
             "a_e {ae}: growth {below} / {above} ({c:?})"
         );
     }
+}
+
+#[test]
+fn t4_streams_matched_by_interpolation_give_the_scan_poses() {
+    use finishing::stream::{MatchOptions, PoseStream, TimedProfile, match_poses};
+    let setup = CornerSetup {
+        length_mm: 5.0,
+        pitch_mm: 25.0 / 300.0,
+        points_per_profile: 16,
+        ..corner_setup()
+    };
+    let (profiles, _) = setup.generate(&mut rng(21));
+    // Profiles at 300 Hz from t = 0.05 s, poses every 12 ms from t = 0, 25 mm/s.
+    let t0 = 0.05;
+    let times: Vec<f64> = (0..profiles.len()).map(|k| t0 + k as f64 / 300.0).collect();
+    let n = ((t0 + 0.3) / 0.012) as usize;
+    let stream = PoseStream {
+        time_s: (0..n).map(|i| i as f64 * 0.012).collect(),
+        poses: (0..n)
+            .map(|i| setup.flange_at(25.0 * (i as f64 * 0.012 - t0)))
+            .collect(),
+    };
+    let timed: Vec<TimedProfile> = profiles
+        .iter()
+        .zip(&times)
+        .map(|(p, &t)| TimedProfile {
+            time_s: t,
+            scan: p.scan.clone(),
+            index: p.index,
+            line: 0,
+            points: p.points.clone(),
+        })
+        .collect();
+    let opts = MatchOptions {
+        time_offset_s: 0.0,
+        max_gap_s: None,
+    };
+    let matched =
+        match_poses(timed.clone(), &stream, &opts, std::path::Path::new("s.csv")).unwrap();
+    for (m, p) in matched.iter().zip(&profiles) {
+        let d = (m.flange.translation.vector - p.flange.translation.vector).norm();
+        assert!(d < 1e-9, "{d}");
+        assert!(m.flange.rotation.angle_to(&p.flange.rotation) < 1e-9);
+        assert_eq!(m.points, p.points);
+    }
+    // A 4 ms clock offset moves every profile by 0.1 mm along the scan.
+    let shifted = match_poses(
+        timed.clone(),
+        &stream,
+        &MatchOptions {
+            time_offset_s: 0.004,
+            ..opts
+        },
+        std::path::Path::new("s.csv"),
+    )
+    .unwrap();
+    let d = (shifted[3].flange.translation.vector - matched[3].flange.translation.vector).norm();
+    assert!((d - 0.1).abs() < 1e-9, "{d}");
+    // A gap in the pose stream (a dropped 100 ms) is an error, not an interpolation.
+    let mut gappy = stream.clone();
+    let cut: Vec<usize> = (0..n).filter(|&i| !(10..18).contains(&i)).collect();
+    gappy.time_s = cut.iter().map(|&i| stream.time_s[i]).collect();
+    gappy.poses = cut.iter().map(|&i| stream.poses[i]).collect();
+    let e = match_poses(timed, &gappy, &opts, std::path::Path::new("s.csv")).unwrap_err();
+    assert!(e.to_string().contains("gap"), "{e}");
 }
