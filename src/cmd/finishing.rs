@@ -270,7 +270,7 @@ pub struct FinishPathArgs {
     depth_tolerance: f64,
     /// Tool frame: `spindle` (tool z along the spindle axis -n_s, x horizontal along the feed:
     /// KUKA B = 0) or three signed frame axes for the tool's x, y, z, e.g. `nt,ns,yt`
-    /// (SPEC-finishing's (-90, 0, -90); gimbal-locked in KUKA angles) or `nt,yt,-ns`.
+    /// (n_t, n_s, y_t: Stäubli (-90, 0, -90) for a level corner; gimbal-locked in KUKA angles) or `nt,yt,-ns`.
     #[arg(long, default_value = "spindle", allow_hyphen_values = true)]
     tool_axes: String,
     /// Alternate the pass direction.

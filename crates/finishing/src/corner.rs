@@ -18,13 +18,14 @@
 //!    [`CornerConfig::spike_step_mm`] (rejects the spikes the median filter leaves: two
 //!    reflections of the same sign at one pixel of consecutive profiles survive a median-3). Depth of cut `z = d + |h_f|` (Eq. 9).
 //! 5. Orientation `R₀ = [n_t | n_s | y_t]`, `y_t = n_t × n_s`, orthogonalised
-//!    ([`Orthogonalisation`]); the tool frame is `R₀ · C` ([`ToolAxes`]).
+//!    ([`Orthogonalisation`]); the tool frame is `R₀ · C` ([`ToolAxes`]) or the spindle frame
+//!    (tool z along −n_s, x horizontal; [`ToolFrame`]).
 //! 6. Corner line `p₀ + s y_t` (p₀ solves `[n_t; n_s; y_t] p₀ = [n_t·q_t; n_s·q_s; y_t·q_t]`);
 //!    entry/exit planes are plane fits to the first and last profiles (the laser planes); the
 //!    line meets them at `s = n·(q − p₀)/(n·y_t)`.
 //! 7. Passes `N = ceil((z − tol)/a_e)`, levels `h_k = h_f − k z/N` (the last at `−d`); pass
-//!    points `e + (h_k + r) n_t − w n_s` with tool-radius compensation `r` and lead-in/out along
-//!    the corner line ([`plan_path`]).
+//!    points `e + (h_k + r) n_t − l n_s` with tool-radius compensation `r` and lead-in/out along
+//!    the corner line, at each level the axial steps `l = j·w/s` ([`plan_path`]).
 
 use std::io::Write;
 
@@ -560,7 +561,7 @@ impl ToolAxes {
 /// The orientation of the tool frame along the path.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ToolFrame {
-    /// `R₀ · C` with a constant permutation C of the frame axes (SPEC-finishing S9).
+    /// `R₀ · C` with a constant permutation C of the frame axes (see [`ToolAxes`]).
     Axes(ToolAxes),
     /// Tool z along the spindle axis (−n_s, from the spindle to the tool tip), tool x horizontal
     /// (perpendicular to the base z axis) and along the feed: KUKA B is then 0, far from the
