@@ -369,45 +369,59 @@ fn rot(kuka: bool, a: [f64; 3]) -> [[f64; 3]; 3] {
     }
 }
 
-fn calibrate_committed(work: &Path) -> PathBuf {
-    let cal = work.join("calib.json");
-    ok(&[
-        "calibrate",
-        "--translations",
-        &data("sphere-translations.csv"),
-        "--rotations",
-        &data("sphere-rotations.csv"),
-        "-o",
-        s(&cal),
-    ]);
-    cal
+/// The commands of the quick start in docs/finishing.md (its first `sh` block), with `$D` the
+/// committed data and `fsw-rsi` this binary, run in `dir`; returns the last command's stdout.
+fn run_doc_quick_start(dir: &Path) -> String {
+    let doc =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/finishing.md"))
+            .unwrap();
+    let start = doc
+        .find("## Quick start on the committed example data")
+        .unwrap();
+    let block = &doc[start..];
+    let b0 = block.find("```sh\n").unwrap() + 6;
+    let b1 = b0 + block[b0..].find("```").unwrap();
+    let text = block[b0..b1].replace("\\\n", " ");
+    let d = committed_data();
+    let mut last = String::new();
+    let mut n = 0;
+    for line in text.lines().map(str::trim).filter(|l| !l.is_empty()) {
+        if line.starts_with("D=") {
+            continue;
+        }
+        let words: Vec<String> = line
+            .split_whitespace()
+            .map(|w| w.replace("$D", s(&d)))
+            .collect();
+        assert_eq!(words[0], "fsw-rsi", "{line}");
+        let out = bin().args(&words[1..]).current_dir(dir).output().unwrap();
+        assert!(
+            out.status.success(),
+            "{line}:\n{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        last = String::from_utf8_lossy(&out.stdout).into_owned();
+        n += 1;
+    }
+    assert_eq!(n, 3, "calibrate, cutting, finish-path");
+    last
 }
 
 #[test]
 fn quick_start_runs_to_a_krl_program_that_matches_the_path() {
     let work = tempfile::tempdir().unwrap();
     let w = work.path();
-    let cal = calibrate_committed(w);
-    let cut = w.join("cutting.json");
-    ok(&[
-        "cutting",
-        "--frf",
-        &data("frf.csv"),
-        "--kt",
-        "796",
-        "--kr",
-        "0.212",
-        "--width",
-        "20",
-        "--depth",
-        "3",
-        "--ae-step",
-        "0.25",
-        "--ae-max",
-        "1",
-        "-o",
-        s(&cut),
-    ]);
+    let stdout = run_doc_quick_start(w);
+    let (cut, path, krl, rep) = (
+        w.join("cutting.json"),
+        w.join("path.csv"),
+        w.join("path.src"),
+        w.join("path.json"),
+    );
+    for svg in ["profile", "validation", "lobes", "frf", "path"] {
+        let t = std::fs::read_to_string(w.join(format!("{svg}.svg"))).unwrap();
+        assert!(t.contains("<svg") && t.contains("<text"), "{svg}.svg");
+    }
     let c = json(&cut);
     assert_eq!(c["method"], "sd");
     let rpm = c["spindle_rpm"].as_f64().unwrap();
@@ -417,13 +431,6 @@ fn quick_start_runs_to_a_krl_program_that_matches_the_path() {
         steps >= 2,
         "w = 20 mm does not fit under a_crit / 1.5: {steps}"
     );
-    let (path, krl, rep) = (w.join("path.csv"), w.join("path.src"), w.join("path.json"));
-    let stdout = stdout_of(finish_path(
-        &data("corner-scan.csv"),
-        s(&cal),
-        &path,
-        &["--cutting", s(&cut), "--report", s(&rep), "--krl", s(&krl)],
-    ));
     assert!(stdout.contains("KRL program"), "{stdout}");
     let r = json(&rep);
     assert_eq!(r["axial_steps"].as_u64().unwrap(), steps);
