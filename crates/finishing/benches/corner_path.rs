@@ -1,7 +1,9 @@
 //! Corner-joint path from a 200 mm scan of 2,400 profiles × 1,280 points (target < 1 s):
 //! median filter, mapping to the base frame, plane fits with outlier rejection, flash height,
 //! orientation, entry/exit planes and the pass-by-pass path. The scan is generated in memory
-//! (not timed). Also times the calibration of T2 (16 profiles × 1280 points, both methods).
+//! (not timed). Also times the calibration of T2 (16 profiles × 1280 points, both methods) and
+//! one semi-discretisation critical depth of T5's mode (m = 60, 4,000–16,000 rev/min) at a low
+//! (0.3 mm, Φ 40 × 40) and a full (6 mm, 124 × 124) radial immersion.
 //!
 //! `cargo bench -p finishing --bench corner_path -- --warm-up-time 1 --measurement-time 5`
 
@@ -47,5 +49,29 @@ fn calibration(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, corner, calibration);
+fn semi_discretisation(c: &mut Criterion) {
+    use finishing::cutting::{CuttingParams, MillingMode, critical_depth};
+    use finishing::sd::{SdConfig, fit_modes, sd_critical_depth};
+    let frf = finishing::synth::spec_frf(2.0);
+    let p = CuttingParams {
+        flutes: 4,
+        kt_n_per_mm2: 796.0,
+        kr: 0.212,
+        diameter_mm: 6.0,
+        mode: MillingMode::Down,
+    };
+    let model = fit_modes(&frf).unwrap();
+    let cfg = SdConfig::default();
+    let mut g = c.benchmark_group("sd");
+    g.sample_size(10);
+    for ae in [0.3, 6.0] {
+        let (guess, _) = critical_depth(&frf, &p, ae).unwrap();
+        g.bench_function(format!("critical_depth_ae_{ae}"), |b| {
+            b.iter(|| sd_critical_depth(&model, &p, black_box(ae), guess, &cfg).unwrap())
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, corner, calibration, semi_discretisation);
 criterion_main!(benches);
