@@ -844,7 +844,7 @@ fn run_finish_path(a: FinishPathArgs) -> anyhow::Result<()> {
         report.side_normal[1],
         report.side_normal[2],
         report.corner_angle_deg,
-        report.tool_frame,
+        report.tool_axes,
         report.tool_angles_deg[0],
         report.tool_angles_deg[1],
         report.tool_angles_deg[2],

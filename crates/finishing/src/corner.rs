@@ -939,8 +939,8 @@ pub struct PathReport {
     pub step_mm: f64,
     /// Levels h_k, mm.
     pub levels_mm: Vec<f64>,
-    /// Tool frame (`spindle` or the axes C).
-    pub tool_frame: String,
+    /// Tool frame: `spindle` or the axes C (the text of `--tool-axes`).
+    pub tool_axes: String,
     /// Axial steps per level.
     pub axial_steps: usize,
     /// Euler convention of `tool_angles_deg`.
@@ -984,7 +984,7 @@ impl PathReport {
             passes: p.passes,
             step_mm: p.step_mm,
             levels_mm: p.levels_mm.clone(),
-            tool_frame: tool_frame.to_text(),
+            tool_axes: tool_frame.to_text(),
             axial_steps: p.axial_steps,
             convention,
             tool_angles_deg: convention.angles_deg(&p.tool_rotation),
