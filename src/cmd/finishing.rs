@@ -665,6 +665,8 @@ fn run_calibrate(a: CalibrateArgs) -> anyhow::Result<()> {
 /// What `finish-path` takes from `cutting`'s JSON.
 struct CuttingPlan {
     radial_depth_mm: f64,
+    radial_passes: Option<u64>,
+    depth_mm: Option<f64>,
     axial_steps: usize,
     spindle_rpm: f64,
     width_mm: Option<f64>,
@@ -693,6 +695,11 @@ fn read_cutting(path: &std::path::Path) -> anyhow::Result<CuttingPlan> {
     }
     Ok(CuttingPlan {
         radial_depth_mm: num("radial_depth_mm")?,
+        radial_passes: v.get("radial_passes").and_then(|x| x.as_u64()),
+        depth_mm: v
+            .get("inputs")
+            .and_then(|i| i.get("depth_mm"))
+            .and_then(|x| x.as_f64()),
         axial_steps: steps as usize,
         spindle_rpm: num("spindle_rpm")?,
         width_mm: v
@@ -822,6 +829,16 @@ fn run_finish_path(a: FinishPathArgs) -> anyhow::Result<()> {
     let (an, path) = finish_path(&profiles, &hand_eye, &cc, &pc)
         .with_context(|| format!("corner analysis of {}", a.scan.display()))?;
     let report = PathReport::new(&an, &path, &tool_frame, ortho, conv);
+    if let Some(c) = &cutting
+        && a.radial_depth.is_none()
+        && let (Some(n), Some(z)) = (c.radial_passes, c.depth_mm)
+        && n != path.passes as u64
+    {
+        eprintln!(
+            "note: cutting planned {n} radial passes for a depth of {z} mm; the scan gives a depth of cut of {:.3} mm: {} passes of {:.3} mm",
+            report.depth_of_cut_mm, path.passes, path.step_mm
+        );
+    }
     println!(
         "flash h_f = {:.3} mm at [{:.2}, {:.2}, {:.2}], depth of cut z = {:.3} mm, {} passes of {:.3} mm x {} axial step{} of {:.3} mm",
         report.flash_height_mm,
