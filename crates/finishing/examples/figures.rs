@@ -1,4 +1,4 @@
-//! Prints the measured figures quoted in docs/finishing.md (SPEC-finishing T1-T5 analogues).
+//! Prints the measured figures quoted in docs/finishing.md (the T1-T5 analogues of docs/finishing.md).
 //!
 //! `cargo run --release -p finishing --example figures [-- TRIALS]` (default 200 trials).
 

@@ -11,7 +11,7 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum CsvError {
     /// The file could not be opened or read.
-    #[error("{file}: cannot read: {source}")]
+    #[error("{file}: cannot read")]
     Io {
         /// The file.
         file: PathBuf,
@@ -137,7 +137,7 @@ pub enum CalibrationError {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PathError {
     /// A parameter is out of range.
-    #[error("invalid parameter `{name}` = {value}: expected {expected}")]
+    #[error("invalid {name} = {value}: expected {expected}")]
     Parameter {
         /// Parameter name.
         name: &'static str,
@@ -199,7 +199,7 @@ pub enum PathError {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum CuttingError {
     /// A parameter is out of range.
-    #[error("invalid parameter `{name}` = {value}: expected {expected}")]
+    #[error("invalid {name} = {value}: expected {expected}")]
     Parameter {
         /// Parameter name.
         name: &'static str,
@@ -216,6 +216,17 @@ pub enum CuttingError {
         /// Radial depth, mm.
         radial_depth_mm: f64,
     },
+    /// No modal model could be fitted to the FRF (semi-discretisation).
+    #[error("modal fit of the FRF's {direction} direction: {message}")]
+    ModalFit {
+        /// "x" or "y".
+        direction: &'static str,
+        /// What went wrong.
+        message: String,
+    },
+    /// The FRF's magnitude is implausible for a tool tip (wrong units).
+    #[error("{0}")]
+    ImplausibleFrf(String),
     /// The SVG plot could not be drawn or written.
     #[error("stability lobe plot: {0}")]
     Plot(String),

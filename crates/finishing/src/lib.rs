@@ -1,5 +1,5 @@
 //! Scan-based finishing of friction-stir-welded corner joints (the second system; paper
-//! `seeds/001`, SPEC-finishing.md).
+//! *Vision-assisted robotic finishing of friction stir-welded corner joints*; docs/finishing.md).
 //!
 //! A laser line scanner on the robot's wrist scans the joint; the robot then mills the flash and
 //! tool marks off with a spindle on the same end effector. This crate holds every computation:
@@ -13,8 +13,11 @@
 //! - [`corner`]: plane fits of the corner, flash height, depth of cut, tool orientation, entry
 //!   and exit planes, passes and the milling path;
 //! - [`cutting`]: zero-order stability lobes, absolute stability limit, choice of depths;
+//!   [`sd`]: the semi-discretisation check of the same model;
 //!   [`plot`]: the SVG lobe diagram;
 //! - [`euler`]: Stäubli XYZ and KUKA ABC Euler angles at the edges;
+//! - [`program`]: the KUKA KRL milling program;
+//! - [`stream`]: scanner invalid-point markers, time-stamped profile and pose streams;
 //! - [`synth`]: synthetic data with a known ground truth.
 //!
 //! **Units and frames.** Lengths are mm and angles radians inside; angles are degrees only at the
@@ -32,7 +35,10 @@ pub mod euler;
 pub mod fit;
 pub mod plot;
 pub mod profile;
+pub mod program;
 pub mod scan;
+pub mod sd;
+pub mod stream;
 pub mod synth;
 
 pub use calib::{HandEye, HandEyeFile};

@@ -1,4 +1,4 @@
-//! Scan processing: the median filter along the scan direction (SPEC-finishing S6) and the
+//! Scan processing: the median filter along the scan direction (docs/finishing.md, S6) and the
 //! mapping of profiles to a point cloud in the base frame (S4).
 
 use nalgebra::{Isometry3, Point3};
