@@ -6,7 +6,7 @@
 //! times in ns.
 
 use plan::{Axis, PerAxis};
-use rsi_proto::CycleFlags;
+use rsi_proto::{CoreCounters, CycleFlags, CycleOutput, EngineCounters};
 use serde::Serialize;
 use serde::ser::{SerializeMap, Serializer};
 
@@ -94,7 +94,9 @@ pub struct CycleRecord {
     /// The reported position x, y, z, mm, base frame (`RIst` by default).
     #[serde(rename = "position_mm", serialize_with = "ser_xyz")]
     pub position: [f64; 3],
-    /// The six corrections sent: x, y, z in mm, A, B, C in degrees.
+    /// The correction per axis after this cycle: x, y, z in mm, A, B, C in degrees (the
+    /// engine's `total`: what was sent in absolute mode, the sum of what was sent in relative
+    /// mode; the quantity the plan's curve gives).
     #[serde(serialize_with = "ser_axes")]
     pub correction: PerAxis<f64>,
     /// The envelope's decisions and the session's events (the engine's flags, as
@@ -148,6 +150,19 @@ const HAS_DEVIATION: u64 = 1 << 35;
 const HAS_TRUE_FORCE: u64 = 1 << 36;
 
 impl CycleRecord {
+    /// What `Handled::Reply { ipoc, output, degraded }` gives: the IPOC, the correction
+    /// (`output.total`), the flags and `degraded`. The caller adds the position, u, Delay,
+    /// force, residual, turnaround (and the simulator's truth).
+    pub fn from_reply(ipoc: u64, output: &CycleOutput, degraded: bool) -> Self {
+        Self {
+            ipoc,
+            correction: output.total,
+            flags: output.flags,
+            degraded,
+            ..Self::default()
+        }
+    }
+
     /// The record as plain words (f64 by their bits; the options' presence in word 11 beside
     /// the flags).
     #[inline]
@@ -302,12 +317,35 @@ pub struct Counts {
     pub rejected: u64,
     /// Datagrams from an address that is not the controller's: dropped.
     pub foreign: u64,
-    /// Cycles where an axis was cut to its total or per-cycle limit.
+    /// Cycles cut to a total limit plus cycles cut to a per-cycle limit (the engine's
+    /// `limited_total + limited_rate`).
     pub limited: u64,
     /// Cycles where the previous target was held.
     pub held: u64,
-    /// Sessions started (including restarts and resumes).
+    /// Sessions started (the engine's count: restarts included).
     pub sessions: u64,
     /// The session state.
     pub state: SessionState,
+}
+
+impl Counts {
+    /// From the replies sent and the session core's and the engine's counters
+    /// (`RsiCore::counters()`, `RsiCore::engine().counters()`).
+    pub fn from_core(
+        replied: u64,
+        core: &CoreCounters,
+        engine: &EngineCounters,
+        state: SessionState,
+    ) -> Self {
+        Self {
+            cycles: replied,
+            late: engine.replies_missed,
+            rejected: core.rejected + core.write_failures,
+            foreign: core.foreign,
+            limited: engine.limited_total + engine.limited_rate,
+            held: engine.held,
+            sessions: engine.sessions,
+            state,
+        }
+    }
 }

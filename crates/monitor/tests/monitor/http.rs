@@ -97,42 +97,36 @@ impl EventStream {
         }
     }
 
-    /// Reads until `n` samples arrived or `within` passed; returns the samples' data lines.
-    pub fn samples(&mut self, n: usize, within: Duration) -> Vec<String> {
+    /// Reads for `within` or until `done`, keeping what arrives when `keep`; false when the
+    /// server ended the stream.
+    fn read_for(&mut self, within: Duration, keep: bool, done: impl Fn(&Self) -> bool) -> bool {
         let deadline = Instant::now() + within;
         let mut chunk = [0u8; 16384];
-        while Instant::now() < deadline && self.count() < n {
+        while Instant::now() < deadline && !done(self) {
             match self.stream.read(&mut chunk) {
-                Ok(0) => break,
-                Ok(k) => self.buf.extend_from_slice(&chunk[..k]),
+                Ok(0) => return false,
+                Ok(k) if keep => self.buf.extend_from_slice(&chunk[..k]),
+                Ok(_) => {}
                 Err(e)
                     if matches!(
                         e.kind(),
                         std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
                     ) => {}
-                Err(_) => break,
+                Err(_) => return false,
             }
         }
+        true
+    }
+
+    /// Reads until `n` samples arrived or `within` passed; returns the samples' data lines.
+    pub fn samples(&mut self, n: usize, within: Duration) -> Vec<String> {
+        self.read_for(within, true, |s| s.count() >= n);
         self.data_lines()
     }
 
-    /// Whether the server ended the stream (EOF) within `within`.
+    /// Whether the server ended the stream (EOF) within `within`; what arrives is dropped.
     pub fn ends_within(&mut self, within: Duration) -> bool {
-        let deadline = Instant::now() + within;
-        let mut chunk = [0u8; 16384];
-        while Instant::now() < deadline {
-            match self.stream.read(&mut chunk) {
-                Ok(0) => return true,
-                Ok(k) => self.buf.extend_from_slice(&chunk[..k]),
-                Err(e)
-                    if matches!(
-                        e.kind(),
-                        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-                    ) => {}
-                Err(_) => return true,
-            }
-        }
-        false
+        !self.read_for(within, false, |_| false)
     }
 
     fn count(&self) -> usize {

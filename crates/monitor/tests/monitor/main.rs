@@ -9,5 +9,6 @@ mod browser;
 mod cdp;
 mod fake;
 mod http;
+mod record;
 mod ring;
 mod server;
