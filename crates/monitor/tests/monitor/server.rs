@@ -333,6 +333,26 @@ fn the_stream_is_decimated_and_carries_samples() {
     s.leave();
 }
 
+/// Waits until `/status` counts `n` stream clients.
+fn wait_for_stream_clients(addr: SocketAddr, n: u64) {
+    let deadline = Instant::now() + Duration::from_secs(10);
+    loop {
+        let status: serde_json::Value =
+            serde_json::from_str(&get(addr, "/status").body).expect("/status is JSON");
+        let clients = status["stream"]["clients"]
+            .as_u64()
+            .expect("a client count");
+        if clients == n {
+            return;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "{clients} stream clients, {n} expected"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
 #[test]
 fn endpoints_stay_up_when_clients_leave_mid_stream_and_a_hundred_connect_at_once() {
     let mut run = Running::start(MonitorOptions::default());
@@ -376,24 +396,15 @@ fn endpoints_stay_up_when_clients_leave_mid_stream_and_a_hundred_connect_at_once
     ] {
         assert_eq!(get(run.addr, path).status, 200, "{path}");
     }
-    let status: serde_json::Value = serde_json::from_str(&get(run.addr, "/status").body).unwrap();
-    assert_eq!(status["stream"]["clients"], 50);
+    // The server notices a departure at its next write to that client.
+    wait_for_stream_clients(run.addr, 50);
     for s in &mut stayed {
         assert!(!s.samples(2, Duration::from_secs(10)).is_empty());
     }
     for s in stayed {
         s.leave();
     }
-    // The server notices the departures.
-    let deadline = Instant::now() + Duration::from_secs(10);
-    loop {
-        let (_, m) = scrape(run.addr);
-        if sample(&m, "fsw_rsi_monitor_stream_clients") == 0.0 {
-            break;
-        }
-        assert!(Instant::now() < deadline, "stream clients not released");
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    wait_for_stream_clients(run.addr, 0);
     // The producer was not held up: it allocated nothing, and what the monitor did not read
     // is counted (the sampler keeps up here: nothing missed).
     let report = run.stop_producer();
