@@ -110,6 +110,8 @@ struct SideCounts {
 
 struct AppState {
     feed: Feed,
+    /// A simulator's own feed of ground truth (`experiment`), merged into the records shown.
+    truth: Option<Feed>,
     info: MonitorInfo,
     plan_json: String,
     url: Option<String>,
@@ -211,6 +213,29 @@ impl Monitor {
         info: MonitorInfo,
         options: MonitorOptions,
     ) -> Result<Self, MonitorError> {
+        Self::start_inner(feed, None, info, options)
+    }
+
+    /// As [`Monitor::start`], with a second feed that a simulator publishes its ground truth
+    /// into (records with the IPOC and `true_deviation` / `true_force_n`; the other fields are
+    /// not read): the latest truth is shown with the server's latest record wherever that
+    /// record carries none of its own (the page, the stream, `/status`). For `experiment`,
+    /// where the server loop and the simulated cell are different threads.
+    pub fn start_with_truth(
+        feed: Feed,
+        truth: Feed,
+        info: MonitorInfo,
+        options: MonitorOptions,
+    ) -> Result<Self, MonitorError> {
+        Self::start_inner(feed, Some(truth), info, options)
+    }
+
+    fn start_inner(
+        feed: Feed,
+        truth: Option<Feed>,
+        info: MonitorInfo,
+        options: MonitorOptions,
+    ) -> Result<Self, MonitorError> {
         if !(1.0..=100.0).contains(&options.stream_hz) {
             return Err(MonitorError::Option {
                 field: "stream_hz",
@@ -275,6 +300,7 @@ impl Monitor {
         };
         let state = Arc::new(AppState {
             feed,
+            truth,
             info,
             plan_json,
             url: url.clone(),
@@ -380,6 +406,21 @@ impl Drop for Monitor {
     }
 }
 
+impl AppState {
+    /// The record with the simulator's latest truth where it carries none.
+    fn with_truth(&self, mut r: CycleRecord) -> CycleRecord {
+        if let Some(t) = self.truth.as_ref().and_then(Feed::latest) {
+            r.true_deviation = r.true_deviation.or(t.true_deviation);
+            r.true_force_n = r.true_force_n.or(t.true_force_n);
+        }
+        r
+    }
+
+    fn latest(&self) -> Option<CycleRecord> {
+        self.feed.latest().map(|r| self.with_truth(r))
+    }
+}
+
 fn router(state: Arc<AppState>) -> Router {
     Router::new()
         .route("/", get(index))
@@ -450,7 +491,7 @@ async fn status(State(st): State<Arc<AppState>>) -> Response {
         uptime_s: st.started.elapsed().as_secs_f64(),
         state: counts.state.name(),
         counts,
-        latest: st.feed.latest(),
+        latest: st.latest(),
         turnaround: TurnaroundJson {
             median_us_bound: us(hist.quantile_bound_ns(0.5)),
             p99_us_bound: us(hist.quantile_bound_ns(0.99)),
@@ -554,7 +595,7 @@ async fn sampler(
         let records_since = reader.position() - start;
         let fresh = newest.is_some();
         if let Some(r) = newest {
-            last = Some(r);
+            last = Some(st.with_truth(r));
         }
         let counts = st.feed.counts();
         let hist = st.feed.turnaround();

@@ -493,3 +493,59 @@ fn telemetry_sends_one_json_datagram_per_record() {
     let line = run.monitor.as_ref().unwrap().startup_line();
     assert!(line.contains(&format!("udp://{}", sink.local_addr().unwrap())));
 }
+
+#[test]
+fn a_simulators_truth_feed_is_shown_with_the_servers_records() {
+    let (mut server, feed) = monitor::channel(64);
+    let (mut sim, truth) = monitor::channel(64);
+    let mon = Monitor::start_with_truth(
+        feed,
+        truth,
+        MonitorInfo::new("truth").simulated(true),
+        MonitorOptions {
+            listen: Some("127.0.0.1:0".parse().unwrap()),
+            ..MonitorOptions::default()
+        },
+    )
+    .expect("the monitor starts");
+    let addr = mon.local_addr().unwrap();
+    let plain = monitor::CycleRecord {
+        ipoc: 4000,
+        u: 0.5,
+        ..monitor::CycleRecord::default()
+    };
+    server.publish(&plain, &monitor::Counts::default());
+    let status: serde_json::Value = serde_json::from_str(&get(addr, "/status").body).unwrap();
+    assert!(status["latest"]["deviation_mm"].is_null(), "no truth yet");
+    let t = monitor::CycleRecord {
+        ipoc: 4000,
+        true_deviation: Some(monitor::Deviation {
+            lateral_mm: 0.125,
+            normal_mm: -0.5,
+            along_mm: 2.0,
+        }),
+        true_force_n: Some(7990.0),
+        ..monitor::CycleRecord::default()
+    };
+    sim.publish(&t, &monitor::Counts::default());
+    let status: serde_json::Value = serde_json::from_str(&get(addr, "/status").body).unwrap();
+    assert_eq!(status["latest"]["ipoc"], 4000);
+    assert_eq!(status["latest"]["u"], 0.5);
+    assert_eq!(status["latest"]["deviation_mm"]["lateral_mm"], 0.125);
+    assert_eq!(status["latest"]["true_force_n"], 7990.0);
+    // And on the stream.
+    server.publish(
+        &monitor::CycleRecord {
+            ipoc: 4004,
+            ..plain
+        },
+        &monitor::Counts::default(),
+    );
+    let mut s = EventStream::open(addr);
+    let samples = s.samples(3, Duration::from_secs(5));
+    let last: serde_json::Value = serde_json::from_str(samples.last().expect("a sample")).unwrap();
+    assert_eq!(last["record"]["ipoc"], 4004);
+    assert_eq!(last["record"]["deviation_mm"]["normal_mm"], -0.5);
+    s.leave();
+    mon.stop();
+}
