@@ -60,7 +60,7 @@ fn ten_thousand_telegrams_each_answered_with_the_plans_correction() {
             panic!("consecutive IPOC {ipoc} not answered by the reference");
         };
         let input = CycleInput {
-            position: Some((x_wire * 1e4).round() / 1e4),
+            position: Some([(x_wire * 1e4).round() / 1e4, 0.0, 0.0]),
             ..CycleInput::default()
         };
         let want = reference.step(&input, continuity);

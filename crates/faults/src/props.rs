@@ -417,6 +417,7 @@ pub fn plan_file(bytes: &[u8]) -> Result<(), String> {
     }
     let config = EngineConfig::from_plan(&plan);
     if config.validate().is_ok() {
+        let program = eval.clone();
         let mut engine = Engine::new(eval, config.clone());
         let mut ipoc = IpocTracker::new(config.restart_gap_cycles);
         let mut prev: Option<PerAxis<f64>> = None;
@@ -424,8 +425,9 @@ pub fn plan_file(bytes: &[u8]) -> Result<(), String> {
             let IpocVerdict::Answer(continuity) = ipoc.observe(100 + k) else {
                 return Err("consecutive IPOCs were not answered".into());
             };
+            let pose = program.program_pose_at_u(k as f64 / 20.0);
             let input = CycleInput {
-                position: Some(plan.parametrisation.x_from_u(k as f64 / 20.0)),
+                position: Some([pose.x, pose.y, pose.z]),
                 ..CycleInput::default()
             };
             let out = engine.step(&input, continuity);

@@ -23,7 +23,7 @@
 //!   when the next telegram continues its IPOC and its `Delay` count: the correction ramps from
 //!   the value the controller holds to the plan's, instead of jumping to zero.
 
-use plan::{Axis, PerAxis, PlanEvaluator};
+use plan::{Axis, PathTracker, PerAxis, PlanEvaluator, TrackerConfig};
 
 use crate::ipoc::Continuity;
 
@@ -208,9 +208,10 @@ impl EngineConfig {
 /// What the engine sees of one telegram.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct CycleInput {
-    /// The reported position on the plan's parameter axis (RIst.X by default), mm, base frame;
-    /// `None` when the telegram did not carry it.
-    pub position: Option<f64>,
+    /// The reported TCP position (RIst X, Y, Z by default), mm, base frame; `None` when the
+    /// telegram did not carry it (or a value was not a number). For a plan by x only X is
+    /// used.
+    pub position: Option<[f64; 3]>,
     /// In relative mode, the total correction the controller reports as applied, if the
     /// telegram carries it (mm, degrees).
     pub applied: Option<PerAxis<f64>>,
@@ -246,6 +247,9 @@ pub struct CycleFlags {
     pub resumed: bool,
     /// A plan handed over with [`Engine::set_pending_plan`] took effect at this session start.
     pub plan_swapped: bool,
+    /// The projection onto the program path needed its fallback search (Newton did not
+    /// converge, or left a large residual).
+    pub projection_fallback: bool,
 }
 
 /// The answer to one telegram.
@@ -257,6 +261,19 @@ pub struct CycleOutput {
     pub total: PerAxis<f64>,
     /// What happened.
     pub flags: CycleFlags,
+    /// Where on the plan the reported position was found.
+    pub path: PathPoint,
+}
+
+/// Where on the plan a cycle's position was found (the projection onto the program path).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PathPoint {
+    /// The plan parameter, in [0, 1].
+    pub u: f64,
+    /// Arc length along the program path, mm.
+    pub s_mm: f64,
+    /// Distance of the position (minus the applied correction) from the program path, mm.
+    pub residual_mm: f64,
 }
 
 /// Running counts, for the periodic summary.
@@ -290,6 +307,11 @@ pub struct EngineCounters {
     /// Cycles where the `Delay` count did not tell whether our last reply was applied (the
     /// answer then stayed within the per-cycle limit of both possibilities).
     pub feedback_unknown: u64,
+    /// Cycles whose projection onto the program path needed the fallback search.
+    pub projection_fallbacks: u64,
+    /// The largest projection residual seen, µm (the reported position's distance from the
+    /// program path, minus the applied correction).
+    pub max_residual_um: u64,
 }
 
 /// The correction state a session can be resumed from (with the IPOC clock, what a server
@@ -348,7 +370,7 @@ fn quantize(d: f64, scale: f64, allowed: impl Fn(f64) -> bool) -> f64 {
 #[derive(Debug, Clone)]
 pub struct Engine {
     config: EngineConfig,
-    plan: PlanEvaluator,
+    tracker: PathTracker,
     phase: Phase,
     stop_requested: bool,
     /// Last good target (before ramp and limits), mm/degrees.
@@ -370,6 +392,11 @@ pub struct Engine {
     replied: bool,
     /// What the next session may resume.
     resume: Option<EngineSnapshot>,
+    /// The next position is projected onto the whole path (a session start: where on the path
+    /// the robot is is not known yet).
+    relocate: bool,
+    /// The last cycle's place on the path.
+    path: PathPoint,
     /// A plan to use from the next session start.
     pending: Option<(PlanEvaluator, EngineConfig)>,
     /// 10^decimals of the values on the wire (relative mode sends increments the controller
@@ -396,7 +423,7 @@ impl Engine {
         sanitize(&mut config);
         Self {
             config,
-            plan,
+            tracker: PathTracker::new(plan, TrackerConfig::default()),
             phase: Phase::Idle,
             stop_requested: false,
             target: ZERO,
@@ -410,6 +437,8 @@ impl Engine {
             last_delay: None,
             replied: false,
             resume: None,
+            relocate: true,
+            path: PathPoint::default(),
             pending: None,
             wire_scale: None,
         }
@@ -528,7 +557,7 @@ impl Engine {
             self.counters.restarts += 1;
         }
         if let Some((plan, config)) = self.pending.take() {
-            self.plan = plan;
+            self.tracker = PathTracker::new(plan, TrackerConfig::default());
             self.config = config;
             flags.plan_swapped = true;
             self.counters.plan_swaps += 1;
@@ -540,7 +569,8 @@ impl Engine {
         self.held_hi = ZERO;
         self.last_delay = None;
         self.replied = false;
-        self.target = PerAxis::from(self.plan.correction_at_u(0.0).values);
+        self.target = PerAxis::from(self.tracker.evaluator().correction_at_u(0.0).values);
+        self.relocate = true;
         self.phase = if self.stop_requested {
             Phase::Stopping {
                 cycle: u64::from(self.config.ramp_out_cycles),
@@ -581,7 +611,8 @@ impl Engine {
         self.held_hi = snap.held_hi;
         self.last_delay = snap.last_delay;
         self.replied = true;
-        self.target = PerAxis::from(self.plan.correction_at_u(0.0).values);
+        self.target = PerAxis::from(self.tracker.evaluator().correction_at_u(0.0).values);
+        self.relocate = true;
         // HOLDON=0 axes were reset to zero by the controller while we were away.
         let from = snap
             .last_sent
@@ -691,16 +722,44 @@ impl Engine {
             _ => self.start_session(false, &mut flags),
         }
 
-        // The plan's target at the reported position.
+        // The plan's target where the robot is: the reported position minus the correction
+        // the controller applies (our last answer), projected onto the program path.
         match input.position {
-            Some(x) if x.is_finite() => {
-                let c = self.plan.correction_at_x(x);
-                if !c.in_range {
+            Some(p) if p.iter().all(|v| v.is_finite()) => {
+                let applied = match self.config.mode {
+                    CorrectionMode::Absolute => self.total,
+                    CorrectionMode::Relative => input
+                        .applied
+                        .filter(PerAxis::is_finite)
+                        .unwrap_or(self.sent_sum),
+                };
+                let program = [
+                    p[0] - applied[Axis::X],
+                    p[1] - applied[Axis::Y],
+                    p[2] - applied[Axis::Z],
+                ];
+                let t = if std::mem::take(&mut self.relocate) {
+                    self.tracker.relocate(program)
+                } else {
+                    self.tracker.track(program)
+                };
+                if !t.in_range() {
                     flags.out_of_range = true;
                     self.counters.out_of_range += 1;
                 }
-                let values = PerAxis::from(c.values);
-                if values.is_finite() {
+                if t.flags.fallback {
+                    flags.projection_fallback = true;
+                    self.counters.projection_fallbacks += 1;
+                }
+                self.path = PathPoint {
+                    u: t.u,
+                    s_mm: t.s_mm,
+                    residual_mm: t.residual_mm,
+                };
+                let um = (t.residual_mm * 1000.0).min(1e15) as u64;
+                self.counters.max_residual_um = self.counters.max_residual_um.max(um);
+                let values = PerAxis::from(t.correction);
+                if values.is_finite() && !t.flags.held {
                     self.target = values;
                 } else {
                     flags.held = true;
@@ -829,6 +888,7 @@ impl Engine {
             values,
             total,
             flags,
+            path: self.path,
         };
         self.last_output = Some(out);
         out

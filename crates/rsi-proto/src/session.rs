@@ -36,7 +36,9 @@ use crate::time::Timestamp;
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct CoreConfig {
-    /// The SEND slot that carries the position mapped to the plan's parameter (mm, base frame).
+    /// The SEND slot of the reported TCP position's x (mm, base frame): `RIst.X`; the `.Y`
+    /// and `.Z` of the same element are read with it (a plan by arc length needs them; one by
+    /// x uses x only).
     pub source: String,
     /// The RECEIVE element whose X, Y, Z, A, B, C attributes carry the correction.
     pub correction: String,
@@ -99,9 +101,9 @@ impl Default for PeerPolicy {
 /// Why a session cannot be set up with this controller config and plan.
 #[derive(Debug, thiserror::Error)]
 pub enum CoreError {
-    /// The SEND list lacks the source element.
+    /// The SEND list lacks the source element (or, for a plan by arc length, its Y or Z).
     #[error(
-        "{config}: the SEND list has no `{tag}`, which the plan's position is read from (set `source`)"
+        "{config}: the SEND list has no `{tag}`, which the plan's position is read from (set `source`; a plan by arc length needs X, Y and Z)"
     )]
     MissingSource {
         /// The Ethernet config's name.
@@ -217,6 +219,7 @@ impl PlanSwap {
         engine.validate().map_err(CoreError::Envelope)?;
         let evaluator = PlanEvaluator::new(plan);
         check_axes(ethernet, config, evaluator.axes())?;
+        position_slots(ethernet, config, evaluator.by_arc_length())?;
         Ok(Self {
             evaluator,
             engine,
@@ -238,6 +241,39 @@ impl PlanSwap {
 fn correction_slots(ethernet: &EthernetConfig, config: &CoreConfig) -> PerAxis<Option<SlotId>> {
     let receive = ethernet.receive_layout();
     PerAxis::from_fn(|axis| receive.slot(&format!("{}.{}", config.correction, axis.attribute())))
+}
+
+/// The reported position's x, y and z slots: `source` (`RIst.X`) and the `.Y` and `.Z` of the
+/// same element; y and z are required for a plan by arc length (the projection onto the
+/// program path needs the whole position).
+fn position_slots(
+    ethernet: &EthernetConfig,
+    config: &CoreConfig,
+    by_arc_length: bool,
+) -> Result<[Option<SlotId>; 3], CoreError> {
+    let send = ethernet.send_layout();
+    let missing = |tag: &str| CoreError::MissingSource {
+        config: ethernet.source_name().to_string(),
+        tag: tag.to_string(),
+    };
+    let x = send
+        .slot(&config.source)
+        .ok_or_else(|| missing(&config.source))?;
+    let sibling = |attr: &str| {
+        config
+            .source
+            .strip_suffix(".X")
+            .or_else(|| config.source.strip_suffix(".x"))
+            .map(|element| format!("{element}.{attr}"))
+    };
+    let (y_tag, z_tag) = (sibling("Y"), sibling("Z"));
+    let y = y_tag.as_deref().and_then(|t| send.slot(t));
+    let z = z_tag.as_deref().and_then(|t| send.slot(t));
+    if by_arc_length {
+        y.ok_or_else(|| missing(y_tag.as_deref().unwrap_or("<source>.Y")))?;
+        z.ok_or_else(|| missing(z_tag.as_deref().unwrap_or("<source>.Z")))?;
+    }
+    Ok([Some(x), y, z])
 }
 
 fn check_axes(
@@ -295,7 +331,8 @@ pub struct RsiCore {
     policy: PeerPolicy,
     rob: Values,
     sen: Values,
-    source: SlotId,
+    /// The reported position's x, y and z slots (y and z may be missing for a plan by x).
+    source: [Option<SlotId>; 3],
     correction: PerAxis<Option<SlotId>>,
     applied: Option<PerAxis<Option<SlotId>>>,
     delay: Option<SlotId>,
@@ -330,12 +367,7 @@ impl RsiCore {
         engine.validate().map_err(CoreError::Envelope)?;
         let send = ethernet.send_layout();
         let receive = ethernet.receive_layout();
-        let source = send
-            .slot(&config.source)
-            .ok_or_else(|| CoreError::MissingSource {
-                config: ethernet.source_name().to_string(),
-                tag: config.source.clone(),
-            })?;
+        let source = position_slots(&ethernet, &config, plan.by_arc_length())?;
         let correction = correction_slots(&ethernet, &config);
         check_axes(&ethernet, &config, plan.axes())?;
         let holds = correction.map(|slot| {
@@ -605,10 +637,20 @@ impl RsiCore {
                     .and_then(|s| rob.get(s))
                     .filter(|d| d.is_finite() && *d >= 0.0 && *d <= 1e15 && d.fract() == 0.0)
                     .map(|d| d as u64);
+                let coordinate = |slot: Option<SlotId>| match slot {
+                    Some(s) => rob.get(s),
+                    None => Some(0.0),
+                };
+                let position = match self.source {
+                    [Some(x), y, z] => rob
+                        .get(x)
+                        .and_then(|x| Some([x, coordinate(y)?, coordinate(z)?])),
+                    _ => None,
+                };
                 (
                     t.ipoc,
                     CycleInput {
-                        position: rob.get(self.source),
+                        position,
                         applied,
                         delay,
                     },

@@ -59,7 +59,7 @@ fn at(ipoc: u64, x: f64) -> At {
     At(
         ipoc,
         CycleInput {
-            position: Some(x),
+            position: Some([x, 0.0, 0.0]),
             ..CycleInput::default()
         },
     )
@@ -104,7 +104,7 @@ fn outside_the_plan_clamps_to_the_end_and_bad_positions_hold() {
         e.step(&At(
             ipoc,
             CycleInput {
-                position: p,
+                position: p.map(|x| [x, 0.0, 0.0]),
                 ..CycleInput::default()
             },
         ))
@@ -217,7 +217,7 @@ fn relative_mode_sends_increments_that_sum_to_the_absolute_correction() {
     let r = rel.step(&At(
         600,
         CycleInput {
-            position: Some(1200.0),
+            position: Some([1200.0, 0.0, 0.0]),
             applied: Some(applied),
             delay: None,
         },
@@ -265,7 +265,7 @@ proptest! {
                 _ => ipoc + 1,
             };
             if stop && k % 97 == 0 { e.request_stop(); }
-            let input = CycleInput { position: Some(x), applied: relative.then_some(applied), delay: None };
+            let input = CycleInput { position: Some([x, 0.0, 0.0]), applied: relative.then_some(applied), delay: None };
             // A telegram the tracker does not answer (stale, an unconfirmed jump) reaches no
             // engine.
             let Some(out) = e.try_step(ipoc, &input) else { continue };

@@ -461,8 +461,17 @@ fn bad_numbers_and_positions() {
             check: |f| f.held,
         },
     );
+    // Absurdly far (beyond 1e9 mm, no robot's workspace): not used, the last target held.
+    case(
+        "RIst X = 1e308",
+        good.replacen(&x, "X=\"1e308\"", 1).as_bytes(),
+        Expect::Reply {
+            degraded: false,
+            check: |f| f.held,
+        },
+    );
     // Far outside the plan: clamped to the plan's end, and the step stays within the limit.
-    for v in ["1e308", "-1e6", "100000", "-0"] {
+    for v in ["-1e6", "100000", "-0"] {
         case(
             &format!("RIst X = {v}"),
             good.replacen(&x, &format!("X=\"{v}\""), 1).as_bytes(),
