@@ -31,6 +31,42 @@ pub enum TruthArg {
     Linear,
 }
 
+/// The experiment's robot program.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum ProgramArg {
+    /// The paper's straight line.
+    Lin,
+    /// A spline through the CAD poses.
+    Spline,
+}
+
+/// The experiment plans' parameter.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum ParamArg {
+    /// The paper's x.
+    X,
+    /// The arc length along the program path.
+    ArcLength,
+}
+
+impl ProgramArg {
+    fn name(self) -> &'static str {
+        match self {
+            ProgramArg::Lin => "lin",
+            ProgramArg::Spline => "spline",
+        }
+    }
+}
+
+impl ParamArg {
+    fn name(self) -> &'static str {
+        match self {
+            ParamArg::X => "x",
+            ParamArg::ArcLength => "arc-length",
+        }
+    }
+}
+
 #[derive(Clone, Copy, Debug, ValueEnum)]
 pub enum ModeArg {
     /// Corrections are totals.
@@ -93,11 +129,18 @@ pub struct CellArgs {
     /// controller judges; a longer wait in fast pace keeps host stalls from counting as late).
     #[arg(long, value_name = "MS")]
     pub reply_timeout_ms: Option<u64>,
+    /// The CAD seam: poses CSV x,y,z (mm), A,B,C (degrees), base frame, as for `fsw-rsi plan`
+    /// (the plate is drawn under it); default: the paper's path.
+    #[arg(long, value_name = "FILE.csv")]
+    pub poses: Option<PathBuf>,
 }
 
 impl CellArgs {
     fn config(&self) -> anyhow::Result<SimConfig> {
         let mut cfg = SimConfig::paper();
+        if let Some(p) = &self.poses {
+            cfg.seam = plan::PosePath::load(p)?.poses;
+        }
         if let Some(p) = &self.ethernet_config {
             cfg.ethernet = EthernetConfig::load(p)?;
             for w in cfg.ethernet.warnings() {
@@ -166,6 +209,11 @@ pub struct SimArgs {
     pub server: std::net::SocketAddr,
     #[command(flatten)]
     pub cell: CellArgs,
+    /// The plan the server runs: the robot runs its program path (LIN or SPLINE); default: a
+    /// SPLINE through `--poses` when given (what `fsw-rsi plan --poses` plans), else the
+    /// paper's LIN.
+    #[arg(long, value_name = "PLAN.json")]
+    pub plan: Option<PathBuf>,
     /// Per-cycle CSV to write.
     #[arg(long, value_name = "RUN.csv")]
     pub out: Option<PathBuf>,
@@ -192,7 +240,24 @@ fn progress_printer(label: &'static str) -> impl FnMut(u64, u64) {
 }
 
 pub fn sim(args: SimArgs) -> anyhow::Result<()> {
-    let cfg = args.cell.config()?;
+    let mut cfg = args.cell.config()?;
+    cfg.robot_program = match (&args.plan, &args.cell.poses) {
+        (Some(p), _) => Some(plan::Plan::load(p)?.program),
+        (None, Some(_)) => Some(plan::Program::Spline {
+            closed: plan::build::is_closed(&plan::PosePath {
+                source: String::new(),
+                lines: Vec::new(),
+                poses: cfg.seam.clone(),
+                sha256: String::new(),
+            }),
+            points: cfg
+                .seam
+                .iter()
+                .map(deflection::KukaPose::to_array)
+                .collect(),
+        }),
+        (None, None) => None,
+    };
     let simulation_truth = cfg.truth.label();
     let mut simulation = Simulation::new(cfg)?;
     let stop = Arc::new(AtomicBool::new(false));
@@ -305,17 +370,40 @@ pub struct ExperimentArgs {
     pub out: PathBuf,
     #[command(flatten)]
     pub cell: CellArgs,
+    /// The robot program the plans are made for: `lin` (the paper's straight line, by x;
+    /// axes y, z, B) or `spline` through the CAD poses (by arc length, all six axes, the wrench
+    /// in the seam frame); default: lin on the paper's path, spline on any other.
+    #[arg(long, value_enum)]
+    pub program: Option<ProgramArg>,
+    /// The plans' parameter: `x` with `--program lin`, `arc-length` with `spline`.
+    #[arg(long, value_enum)]
+    pub param: Option<ParamArg>,
     /// Print the summary as one JSON object (and nothing else on stdout).
     #[arg(long)]
     pub json: bool,
 }
 
 pub fn experiment(args: ExperimentArgs) -> anyhow::Result<()> {
+    let sim = args.cell.config()?;
+    let style = match (args.program, args.param) {
+        (None, None) => experiment::PlanStyle::for_seam(&sim.seam),
+        (Some(ProgramArg::Lin), None | Some(ParamArg::X)) | (None, Some(ParamArg::X)) => {
+            experiment::PlanStyle::Paper
+        }
+        (Some(ProgramArg::Spline), None | Some(ParamArg::ArcLength))
+        | (None, Some(ParamArg::ArcLength)) => experiment::PlanStyle::Seam,
+        (Some(p), Some(q)) => anyhow::bail!(
+            "--program {} --param {}: the experiment plans lin by x or spline by arc length",
+            p.name(),
+            q.name()
+        ),
+    };
     let opts = ExperimentOptions {
-        sim: args.cell.config()?,
+        sim,
         pace: args.cell.pace(),
         mode: args.cell.mode(),
         reply_timeout: args.cell.reply_timeout(),
+        plan_style: Some(style),
     };
     let t0 = std::time::Instant::now();
     let mut comp = progress_printer("compensated");

@@ -191,3 +191,52 @@ fn experiment_command_prints_the_summary_as_json() {
         &csv[..200]
     );
 }
+
+/// Any seam (issue 13): the spline program through the CAD poses, plans by arc length on all
+/// six axes, the server projecting the reported position onto the program path, the robot
+/// running the program along its arc length; with the simulator's linear truth (the planner's
+/// model is exact) the compensated lateral deviation is below 0.05 mm on every test seam and the
+/// uncompensated one is millimetres. 10x the paper's speed, to keep the test short.
+#[test]
+fn every_test_seam_is_compensated_with_a_perfect_model() {
+    for name in ["circle", "line-y", "s-curve", "cylinder-sine"] {
+        let file = format!("{}/data/seams/{name}.csv", env!("CARGO_MANIFEST_DIR"));
+        let mut sim = SimConfig::paper();
+        sim.truth = sim_robot::TruthModel::linear();
+        sim.seam = plan::PosePath::load(std::path::Path::new(&file))
+            .unwrap()
+            .poses;
+        sim.program.speed_mm_per_min = 3000.0;
+        let opts = experiment::ExperimentOptions {
+            sim,
+            reply_timeout: Some(std::time::Duration::from_secs(1)),
+            ..Default::default()
+        };
+        let r = experiment::run_experiment(&opts, |_, _, _| {}).unwrap();
+        let (c, u) = (&r.compensated.summary, &r.uncompensated.summary);
+        assert_eq!(r.plan_compensated.plan.program.kind(), "spline", "{name}");
+        assert!(c.completed && u.completed, "{name}: {c:?}");
+        assert_eq!(c.rejected, 0, "{name}");
+        assert!(
+            c.rms_lateral_mm < 0.05,
+            "{name}: compensated RMS lateral {} mm",
+            c.rms_lateral_mm
+        );
+        assert!(
+            u.rms_lateral_mm > 1.0,
+            "{name}: uncompensated RMS lateral {} mm",
+            u.rms_lateral_mm
+        );
+        // The server found the robot on the program path every cycle (the residual is the
+        // controller's force-loop offset along the tool, millimetres, which RSI does not see).
+        assert_eq!(
+            r.compensated.server.engine.projection_fallbacks, 0,
+            "{name}"
+        );
+        assert!(
+            r.compensated.server.engine.max_residual_um < 10_000,
+            "{name}: residual {} µm",
+            r.compensated.server.engine.max_residual_um
+        );
+    }
+}

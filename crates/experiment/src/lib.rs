@@ -131,6 +131,8 @@ pub struct ExperimentOptions {
     pub mode: CorrectionMode,
     /// How long the controller waits for a reply (default: one cycle).
     pub reply_timeout: Option<std::time::Duration>,
+    /// How the plans are made; `None`: [`PlanStyle::for_seam`].
+    pub plan_style: Option<PlanStyle>,
 }
 
 impl Default for ExperimentOptions {
@@ -140,6 +142,30 @@ impl Default for ExperimentOptions {
             pace: Pace::Fast,
             mode: CorrectionMode::Absolute,
             reply_timeout: None,
+            plan_style: None,
+        }
+    }
+}
+
+/// How the experiment's plans are made.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PlanStyle {
+    /// The paper's: the LIN program, parametrised by x, axes y, z, B, the wrench in the tool
+    /// frame (its seam only: x must be monotonic).
+    Paper,
+    /// Any seam: the SPLINE program through the CAD poses, by arc length, all six axes, the
+    /// wrench in the seam frame (it follows the travel): the correction is the compensation
+    /// alone.
+    Seam,
+}
+
+impl PlanStyle {
+    /// The paper's style on the paper's seam, the seam style on any other.
+    pub fn for_seam(seam: &[deflection::KukaPose]) -> Self {
+        if seam == plan::PosePath::paper().poses.as_slice() {
+            PlanStyle::Paper
+        } else {
+            PlanStyle::Seam
         }
     }
 }
@@ -176,6 +202,14 @@ pub fn reduction_percent(compensated: f64, uncompensated: f64) -> f64 {
 
 /// Plans the paper's path with the cell's robot model (compensated and not).
 pub fn paper_plans(sim: &SimConfig) -> Result<(PlanOutcome, PlanOutcome), ExperimentError> {
+    plans(sim, PlanStyle::for_seam(&sim.seam))
+}
+
+/// Plans the cell's seam with its robot model in a style, compensated and not.
+pub fn plans(
+    sim: &SimConfig,
+    style: PlanStyle,
+) -> Result<(PlanOutcome, PlanOutcome), ExperimentError> {
     let path = plan::PosePath {
         source: "<experiment seam>".into(),
         lines: (1..=sim.seam.len() as u64).collect(),
@@ -196,7 +230,14 @@ pub fn paper_plans(sim: &SimConfig) -> Result<(PlanOutcome, PlanOutcome), Experi
         info.source = "<experiment model>".into();
         sim.model.clone()
     };
-    let req = plan::PlanRequest::paper(&path, &robot, info);
+    let mut req = plan::PlanRequest::paper(&path, &robot, info);
+    if style == PlanStyle::Seam {
+        req.program = plan::ProgramKind::Spline;
+        req.param = plan::ParamKind::ArcLength;
+        req.axes = plan::Axis::ALL.to_vec();
+        req.compensate = plan::Axis::ALL.to_vec();
+        req.wrench = deflection::ProcessWrench::paper_seam();
+    }
     let compensated = plan::build_plan(&req)?;
     let mut req = req.clone();
     req.compensate.clear();
@@ -209,8 +250,13 @@ pub fn run_experiment(
     opts: &ExperimentOptions,
     mut progress: impl FnMut(&str, u64, u64),
 ) -> Result<ExperimentReport, ExperimentError> {
-    let (plan_c, plan_u) = paper_plans(&opts.sim)?;
+    let style = opts
+        .plan_style
+        .unwrap_or_else(|| PlanStyle::for_seam(&opts.sim.seam));
+    let (plan_c, plan_u) = plans(&opts.sim, style)?;
     let mut sim = opts.sim.clone();
+    // The robot runs the plans' program (both plans have the same).
+    sim.robot_program = Some(plan_c.plan.program.clone());
     sim.controller.mode = opts.mode;
     let mut settings = ServeSettings::default();
     settings.envelope.mode = opts.mode;

@@ -351,6 +351,17 @@ enum Phase {
 
 const ZERO: PerAxis<f64> = PerAxis::splat(0.0);
 
+/// How the engine projects the reported position onto the program path: the tracker's
+/// defaults, except that a residual up to 10 mm is expected (the controller's own force loop
+/// moves the tool along its axis by millimetres, which RSI does not see), so only a larger
+/// one makes the projection search its whole window.
+fn tracker_config() -> TrackerConfig {
+    TrackerConfig {
+        fallback_residual_mm: 10.0,
+        ..TrackerConfig::default()
+    }
+}
+
 /// `d` rounded to a multiple of 1/`scale` (to nearest), or towards zero when the nearest one
 /// is not `allowed` (a limit); the result prints exactly at that many decimals.
 fn quantize(d: f64, scale: f64, allowed: impl Fn(f64) -> bool) -> f64 {
@@ -423,7 +434,7 @@ impl Engine {
         sanitize(&mut config);
         Self {
             config,
-            tracker: PathTracker::new(plan, TrackerConfig::default()),
+            tracker: PathTracker::new(plan, tracker_config()),
             phase: Phase::Idle,
             stop_requested: false,
             target: ZERO,
@@ -557,7 +568,7 @@ impl Engine {
             self.counters.restarts += 1;
         }
         if let Some((plan, config)) = self.pending.take() {
-            self.tracker = PathTracker::new(plan, TrackerConfig::default());
+            self.tracker = PathTracker::new(plan, tracker_config());
             self.config = config;
             flags.plan_swapped = true;
             self.counters.plan_swaps += 1;

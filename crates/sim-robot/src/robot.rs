@@ -24,19 +24,22 @@ use crate::arm::{ArmFrames, TrueArm};
 use crate::truth::{BacklashParams, Effects, RippleParams, TruthModel};
 use crate::workpiece::Workpiece;
 
-/// The process forces at the nominal axial force, tool frame (x along travel, z into the
-/// workpiece), what the robot exerts on the workpiece.
+/// The process forces at the nominal axial force, what the robot exerts on the workpiece, in
+/// the process frame: z along the tool axis (into the workpiece), x against the travel (the
+/// paper's tool x on its seam), y = z × x. The forces follow the seam's travel direction, not
+/// the tool's own x axis: an FSW tool is axisymmetric ([`TrueRobot::process_frame`]).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ProcessParams {
     /// Axial force at which `advance_n`, `transverse_n` and `torque_nm` hold, N.
     pub nominal_axial_n: f64,
-    /// Tool-x force at the nominal axial force, N (paper: -420).
+    /// Force along the process frame's x (against the travel: the paper's tool x) at the
+    /// nominal axial force, N (paper: -420: the tool pushes the material forward).
     pub advance_n: f64,
-    /// Tool-y force at the nominal axial force, N (paper: -150).
+    /// Force along the process frame's y (z × x) at the nominal axial force, N (paper: -150).
     pub transverse_n: f64,
-    /// Torque about tool z at the nominal axial force, N·m (paper: -75).
+    /// Torque about the tool axis at the nominal axial force, N·m (paper: -75).
     pub torque_nm: f64,
-    /// Unmodelled extra force in the tool frame (e.g. friction), N; not scaled.
+    /// Unmodelled extra force in the process frame (e.g. friction), N; not scaled.
     pub friction_n: [f64; 3],
     /// Contact stiffness along the surface normal, N/mm.
     pub contact_stiffness_n_per_mm: f64,
@@ -77,6 +80,11 @@ pub struct ProcessLoad {
     pub axial_n: f64,
     /// Spindle angle, rad (sets the phase of the rotating in-plane ripple).
     pub spindle_rad: f64,
+    /// The direction of travel along the seam (base frame, any length), when known: the
+    /// advance and transverse forces follow it, whatever the tool's orientation about its own
+    /// axis (an FSW tool is axisymmetric; a seam may turn while the tool keeps its
+    /// orientation). `None`: they follow the tool's x and y axes.
+    pub travel: Option<Vector3<f64>>,
 }
 
 /// A solved static equilibrium.
@@ -183,8 +191,9 @@ impl TrueRobot {
         }
     }
 
-    /// The process wrench in the tool frame, what the robot exerts on the workpiece:
-    /// (force N, torque N·m).
+    /// The process wrench in the process frame, what the robot exerts on the workpiece:
+    /// (force N, torque N·m). The process frame has z along the tool axis and x against the
+    /// travel (as the paper's tool x): see [`TrueRobot::process_frame`].
     pub fn wrench_tool(&self, load: &ProcessLoad) -> (Vector3<f64>, Vector3<f64>) {
         let w = self.process.wrench_tool(load.axial_n);
         let mut f = w.force;
@@ -194,6 +203,28 @@ impl TrueRobot {
             f.y += a * load.spindle_rad.sin();
         }
         (f, w.torque)
+    }
+
+    /// The process frame's rotation in the base for a tool at `tool_rotation`: z the tool
+    /// axis, x against the travel (the travel's component across the tool axis, reversed), y =
+    /// z × x. Without a travel direction, or with one along the tool axis, the tool frame.
+    pub fn process_frame(
+        tool_rotation: &nalgebra::UnitQuaternion<f64>,
+        travel: Option<&Vector3<f64>>,
+    ) -> nalgebra::UnitQuaternion<f64> {
+        let z = tool_rotation * Vector3::z();
+        let Some(t) = travel else {
+            return *tool_rotation;
+        };
+        let across = t - z * t.dot(&z);
+        if across.norm() < 1e-9 * t.norm().max(1e-300) || !across.norm().is_finite() {
+            return *tool_rotation;
+        }
+        let x = -across.normalize();
+        let y = z.cross(&x);
+        nalgebra::UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_basis_unchecked(
+            &[x, y, z],
+        ))
     }
 
     fn head_pose(&self, flange: &Isometry3<f64>, head: &Vector6<f64>) -> Isometry3<f64> {
@@ -223,7 +254,8 @@ impl TrueRobot {
         let (f, m) = match process {
             Some(load) => {
                 let (fw, mw) = self.wrench_tool(load);
-                (-(tcp.rotation * fw), -(tcp.rotation * mw))
+                let r = Self::process_frame(&tcp.rotation, load.travel.as_ref());
+                (-(r * fw), -(r * mw))
             }
             None => (Vector3::zeros(), Vector3::zeros()),
         };
@@ -350,12 +382,17 @@ impl TrueRobot {
         };
         let kc = self.process.contact_stiffness_n_per_mm;
         let last_s = self.last_s;
+        // The travel direction: the seam's tangent where the tool was last cycle.
+        let travel = workpiece
+            .frame(if last_s.is_finite() { last_s } else { 0.0 })
+            .tangent;
         let at_cmd = (!self.effects.equilibrium).then(|| self.arm.frames(q_cmd));
         type Warm = (Vector6<f64>, Vector6<f64>);
         let solve = |axial: f64, warm: Option<Warm>| {
             let load = ProcessLoad {
                 axial_n: axial,
                 spindle_rad,
+                travel: Some(travel),
             };
             let eq = self.equilibrium_from(q_cmd, Some(&load), warm, at_cmd.as_ref());
             let p = eq.tcp.translation.vector * 1e3;

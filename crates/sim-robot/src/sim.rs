@@ -6,12 +6,15 @@
 //! that correction plus the force controller's offset along tool z; the true robot settles
 //! against the plate under the process load; the force sensor feeds the force controller.
 //!
-//! The nominal program is the straight line through the seam's two end points (the paper's C1
-//! and C3). With [`crate::truth::Effect::Teach`] (and gravity) those points are taught on the
-//! robot: jogged, unloaded, until the true TCP is at the CAD pose, and recorded as the
-//! controller sees them, so the program holds the gravity sag at its two ends and the
-//! controller's linear interpolation of it in between; what remains is the sag's departure
-//! from that line along the seam, and its change under the process load.
+//! The robot program is a [`plan::Program`]: by default the straight LIN through the seam's two
+//! end points (the paper's C1 and C3), or the plan's program (a SPLINE through the CAD poses),
+//! run at the travel speed along its arc length with its orientation ([`plan::ProgramPath`],
+//! the geometry the server evaluates too), the RSI correction applied in the controller's
+//! convention ([`plan::apply_correction`]). With [`crate::truth::Effect::Teach`] (and gravity)
+//! the program's points are taught on the robot: jogged, unloaded, until the true TCP is at the
+//! CAD pose, and recorded as the controller sees them, so the program holds the gravity sag at
+//! its points and the controller's interpolation of it in between; what remains is the sag's
+//! departure from that along the seam, and its change under the process load.
 
 use deflection::{Configuration, KukaPose, RobotModel};
 use nalgebra::Vector3;
@@ -34,9 +37,12 @@ pub struct SimConfig {
     pub compliance_error: [f64; 6],
     /// The ground truth: the true robot's and plate's effects and parameters.
     pub truth: TruthModel,
-    /// The CAD seam (TCP poses on the plate, base frame); the nominal program is the straight
-    /// line from its first to its last pose.
+    /// The CAD seam (TCP poses on the plate, base frame): the plate and the ground truth of
+    /// the deviation.
     pub seam: Vec<KukaPose>,
+    /// The robot program (its points as the CAD poses; taught on the robot with the teach
+    /// effect). `None`: the straight LIN from the seam's first to its last pose (the paper's).
+    pub robot_program: Option<plan::Program>,
     /// The controller's RSI config.
     pub ethernet: EthernetConfig,
     /// The controller's RSI settings.
@@ -63,6 +69,7 @@ impl SimConfig {
             compliance_error: [0.0; 6],
             truth: TruthModel::full(),
             seam: plan::PosePath::paper().poses,
+            robot_program: None,
             ethernet: EthernetConfig::default_imfree(),
             controller: ControllerSettings::default(),
             cycle_s: 0.012,
@@ -80,6 +87,9 @@ pub enum SimError {
     /// The seam is unusable.
     #[error(transparent)]
     Workpiece(#[from] WorkpieceError),
+    /// The robot program is not a usable path.
+    #[error("robot program: {0}")]
+    Program(#[from] plan::program::ProgramError),
     /// The commanded pose has no inverse kinematics (the robot stops).
     #[error("cycle {cycle}: commanded pose unreachable: {error}")]
     Unreachable {
@@ -189,9 +199,7 @@ pub struct Simulation {
     workpiece: Workpiece,
     controller: KukaController,
     force: ForceController,
-    start: KukaPose,
-    end: KukaPose,
-    length_mm: f64,
+    path: plan::ProgramPath,
     cycle: u64,
     reported: ReportedState,
     last: Option<TrueState>,
@@ -217,21 +225,42 @@ impl Simulation {
                 .inverse_pose(pose, config.configuration)
                 .map_err(|error| SimError::Unreachable { cycle: 0, error })
         };
-        let (cad_start, cad_end) = (config.seam[0], config.seam[config.seam.len() - 1]);
-        let (start, end) = if effects.gravity && effects.teach {
-            // The end first: the robot is left at the start, as taught.
-            let q_end = robot.teach(&cad_end.to_isometry(), &ik(&cad_end)?);
-            let q_start = robot.teach(&cad_start.to_isometry(), &ik(&cad_start)?);
-            (
-                config.model.forward_pose(&q_start),
-                config.model.forward_pose(&q_end),
-            )
+        let program = config.robot_program.clone().unwrap_or(plan::Program::Lin {
+            start: config.seam[0],
+            end: config.seam[config.seam.len() - 1],
+        });
+        let program = if effects.gravity && effects.teach {
+            // Every point taught, the last first: the robot is left at the start, as taught.
+            let mut points: Vec<KukaPose> = match &program {
+                plan::Program::Lin { start, end } => vec![*start, *end],
+                plan::Program::Spline { points, .. } => {
+                    points.iter().map(|p| KukaPose::from_array(*p)).collect()
+                }
+            };
+            for p in points.iter_mut().rev() {
+                let q = robot.teach(&p.to_isometry(), &ik(p)?);
+                let mut taught = config.model.forward_pose(&q);
+                // Keep the program's angle branch (a LIN's angles are unwrapped along it).
+                taught.a = p.a + deflection::pose::wrap_deg(taught.a - p.a);
+                taught.b = p.b + deflection::pose::wrap_deg(taught.b - p.b);
+                taught.c = p.c + deflection::pose::wrap_deg(taught.c - p.c);
+                *p = taught;
+            }
+            match program {
+                plan::Program::Lin { .. } => plan::Program::Lin {
+                    start: points[0],
+                    end: points[points.len() - 1],
+                },
+                plan::Program::Spline { closed, .. } => plan::Program::Spline {
+                    closed,
+                    points: points.iter().map(KukaPose::to_array).collect(),
+                },
+            }
         } else {
-            (cad_start, cad_end)
+            program
         };
-        let length_mm =
-            ((end.x - start.x).powi(2) + (end.y - start.y).powi(2) + (end.z - start.z).powi(2))
-                .sqrt();
+        let path = plan::ProgramPath::new(&program)?;
+        let start = path.pose_at_s(0.0);
         let q = ik(&start)?;
         let reported = ReportedState {
             actual: start,
@@ -244,9 +273,7 @@ impl Simulation {
             force: ForceController::new(config.force),
             robot,
             workpiece,
-            start,
-            end,
-            length_mm,
+            path,
             cycle: 0,
             reported,
             last: None,
@@ -269,10 +296,10 @@ impl Simulation {
         &self.robot
     }
 
-    /// The nominal program's end points (base frame, mm, degrees): the CAD poses, or the
-    /// taught ones ([`crate::truth::Effect::Teach`]).
-    pub fn program_line(&self) -> (KukaPose, KukaPose) {
-        (self.start, self.end)
+    /// The robot program's path as the controller runs it (its points the CAD poses, or the
+    /// taught ones: [`crate::truth::Effect::Teach`]).
+    pub fn program_path(&self) -> &plan::ProgramPath {
+        &self.path
     }
 
     /// The controller.
@@ -288,7 +315,7 @@ impl Simulation {
     /// Expected number of cycles for the whole program.
     pub fn expected_cycles(&self) -> u64 {
         let t = self.config.program.plunge_s()
-            + self.length_mm / (self.config.program.speed_mm_per_min / 60.0);
+            + self.path.length_mm() / (self.config.program.speed_mm_per_min / 60.0);
         (t / self.config.cycle_s).ceil() as u64 + 1
     }
 
@@ -322,14 +349,10 @@ impl Simulation {
             return Ok(verdict);
         }
         let t = self.cycle as f64 * self.config.cycle_s;
-        let (phase, setpoint, s) = self.config.program.at(t, self.length_mm);
-        let (a, b) = (self.start.to_array(), self.end.to_array());
+        let length = self.path.length_mm();
+        let (phase, setpoint, s) = self.config.program.at(t, length);
         let corr = self.controller.correction().into_array();
-        let mut cmd = [0.0; 6];
-        for i in 0..6 {
-            cmd[i] = a[i] + s * (b[i] - a[i]) + corr[i];
-        }
-        let mut pose = KukaPose::from_array(cmd);
+        let mut pose = plan::apply_correction(&self.path.pose_at_s(s * length), &corr);
         // The force controller's offset along the commanded tool z.
         let tool_z = pose.to_isometry().rotation * Vector3::z();
         let off = self.force.offset_mm();

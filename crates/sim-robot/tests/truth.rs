@@ -104,6 +104,7 @@ fn gravity_torques_are_the_gradient_of_the_potential_energy() {
 
 fn paper_load() -> ProcessLoad {
     ProcessLoad {
+        travel: None,
         axial_n: 8000.0,
         spindle_rad: 0.7,
     }
