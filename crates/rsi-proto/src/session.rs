@@ -353,6 +353,7 @@ pub struct RsiCore {
     plan_sha256: Option<String>,
     events: Events,
     counters: CoreCounters,
+    last_input: CycleInput,
 }
 
 impl RsiCore {
@@ -413,6 +414,7 @@ impl RsiCore {
             plan_sha256: None,
             events: Events::default(),
             counters: CoreCounters::default(),
+            last_input: CycleInput::default(),
         })
     }
 
@@ -592,6 +594,12 @@ impl RsiCore {
         &self.counters
     }
 
+    /// What the engine read of the last telegram it answered (position, Delay count, ...),
+    /// for the shell's monitoring.
+    pub fn last_input(&self) -> &CycleInput {
+        &self.last_input
+    }
+
     /// Handles one datagram that arrived at `now` from `from`; on [`Handled::Reply`] the reply
     /// is in `out` (cleared first; reuse it across calls so that no allocation happens per
     /// cycle), to be sent to `from`.
@@ -725,6 +733,7 @@ impl RsiCore {
         self.takeover = None;
         self.last_rx = now;
         let output = self.engine.step(&input, continuity);
+        self.last_input = input;
         if output.flags.plan_swapped {
             self.ipoc.set_gap(self.engine.config().restart_gap_cycles);
         }
