@@ -276,12 +276,17 @@ impl RobotModel {
     /// Geometric Jacobian at the TCP in the base frame: rows vx, vy, vz (m/rad) and
     /// wx, wy, wz (rad/rad); column i is the derivative with respect to axis value A(i+1).
     pub fn jacobian(&self, q: &Joints) -> Matrix6<f64> {
-        let frames = self.frames(q);
+        self.jacobian_of_frames(&self.frames(q))
+    }
+
+    /// [`RobotModel::jacobian`] from the DH frames of [`RobotModel::frames`] (for a caller
+    /// that needs the frames too: one forward kinematics instead of two).
+    pub fn jacobian_of_frames(&self, frames: &[Isometry3<f64>; 6]) -> Matrix6<f64> {
         let tcp = (frames[5] * self.tool).translation.vector;
         let mut jac = Matrix6::zeros();
         let mut z = Vector3::z();
         let mut o = Vector3::zeros();
-        for (i, (joint, frame)) in self.joints.iter().zip(&frames).enumerate() {
+        for (i, (joint, frame)) in self.joints.iter().zip(frames).enumerate() {
             let s = joint.theta_sign;
             let lin = z.cross(&(tcp - o)) * s;
             let ang = z * s;
