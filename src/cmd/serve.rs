@@ -37,6 +37,9 @@ pub struct ServeArgs {
     /// Start a new recording file after this many MB (FILE.1.pcapng, FILE.2.pcapng, ...).
     #[arg(long, value_name = "MB")]
     pub record_rotate_mb: Option<u64>,
+    /// On-line compensation from a force/torque sensor (the settings' `[online] mode`).
+    #[arg(long, value_enum)]
+    pub online: Option<super::sim::OnlineArg>,
     /// Print the shutdown summary as one JSON object.
     #[arg(long)]
     pub json: bool,
@@ -65,6 +68,9 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<()> {
     }
     if let Some(r) = args.record {
         settings.record = Some(r);
+    }
+    if let Some(o) = args.online {
+        settings.online.mode = o.mode();
     }
     if args.no_realtime {
         settings.realtime.fifo_priority = 0;

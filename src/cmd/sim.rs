@@ -133,6 +133,40 @@ pub struct CellArgs {
     /// (the plate is drawn under it); default: the paper's path.
     #[arg(long, value_name = "FILE.csv")]
     pub poses: Option<PathBuf>,
+    /// The weld's force profile: `nominal` (the plunge, then 8000 N) or `disturbed` (a plate
+    /// thickness change: 10 % more force over the middle third of the seam, 10 % less over
+    /// the last third, and the spindle's force ripple switched on whatever `--truth` says,
+    /// unless `--truth-without ripple`).
+    #[arg(long, value_enum, default_value_t = ForceProfileArg::Nominal)]
+    pub force_profile: ForceProfileArg,
+}
+
+/// The weld's force profile.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum ForceProfileArg {
+    /// The plunge, then 8000 N all along.
+    Nominal,
+    /// 10 % more force over the middle third, 10 % less over the last third, with the ripple.
+    Disturbed,
+}
+
+/// Whether the server compensates on line from the measured wrench.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum OnlineArg {
+    /// The plan alone.
+    Off,
+    /// The plan plus the compensation of the measured wrench's difference from the nominal.
+    Residual,
+}
+
+impl OnlineArg {
+    /// The setting.
+    pub fn mode(self) -> rsi_proto::online::OnlineMode {
+        match self {
+            OnlineArg::Off => rsi_proto::online::OnlineMode::Off,
+            OnlineArg::Residual => rsi_proto::online::OnlineMode::Residual,
+        }
+    }
 }
 
 impl CellArgs {
@@ -165,6 +199,11 @@ impl CellArgs {
         cfg.controller.ipoc_step = self.ipoc_step.unwrap_or(u64::from(self.cycle_ms));
         cfg.controller.mode = self.mode();
         cfg.program.speed_mm_per_min = self.speed;
+        cfg.program.weld_force_steps = match self.force_profile {
+            ForceProfileArg::Nominal => sim_robot::force::ForceProfile::Nominal,
+            ForceProfileArg::Disturbed => sim_robot::force::ForceProfile::Disturbed,
+        }
+        .steps();
         Ok(cfg)
     }
 
@@ -175,6 +214,11 @@ impl CellArgs {
         };
         for e in &self.truth_with {
             t.effects.set(*e, true);
+        }
+        // The disturbed profile is the weld with its ripple, whatever the truth; the ripple
+        // can still be switched off by name.
+        if matches!(self.force_profile, ForceProfileArg::Disturbed) {
+            t.effects.set(sim_robot::Effect::Ripple, true);
         }
         for e in &self.truth_without {
             t = t.without(*e);
@@ -378,6 +422,10 @@ pub struct ExperimentArgs {
     /// The plans' parameter: `x` with `--program lin`, `arc-length` with `spline`.
     #[arg(long, value_enum)]
     pub param: Option<ParamArg>,
+    /// On-line compensation from the cell's force/torque sensor (the server's `[online]
+    /// mode`; the Ethernet config then carries the sensor: config/kuka/RSI_EthernetConfig_fts.xml).
+    #[arg(long, value_enum, default_value_t = OnlineArg::Off)]
+    pub online: OnlineArg,
     /// Print the summary as one JSON object (and nothing else on stdout).
     #[arg(long)]
     pub json: bool,
@@ -404,6 +452,7 @@ pub fn experiment(args: ExperimentArgs) -> anyhow::Result<()> {
         mode: args.cell.mode(),
         reply_timeout: args.cell.reply_timeout(),
         plan_style: Some(style),
+        online: args.online.mode(),
     };
     let t0 = std::time::Instant::now();
     let mut comp = progress_printer("compensated");

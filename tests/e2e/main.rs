@@ -12,6 +12,7 @@ mod faults_controller;
 mod faults_network;
 mod faults_server_restart;
 mod hostile_serve;
+mod online;
 mod record_replay;
 mod serve_controller;
 mod serve_loopback;

@@ -5,6 +5,22 @@ use rsi_server::settings::ServeSettings;
 
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 
+/// The config with the force/torque sensor (on-line compensation) is shipped as embedded.
+#[test]
+fn force_sensor_controller_file_is_the_embedded_one() {
+    let path = format!("{ROOT}/config/kuka/RSI_EthernetConfig_fts.xml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    assert_eq!(
+        text,
+        rsi_proto::protocol::FTS_ETHERNET_CONFIG_XML,
+        "config/kuka/ and the embedded config with the sensor differ"
+    );
+    let c = EthernetConfig::load(&path).unwrap();
+    for tag in ["AIPos.A1", "AIPos.A6", "FTS.Fx", "FTS.Mz", "RIst.X"] {
+        assert!(c.send_layout().slot(tag).is_some(), "{tag}");
+    }
+}
+
 #[test]
 fn controller_file_is_the_embedded_default() {
     let path = format!("{ROOT}/config/kuka/RSI_EthernetConfig.xml");

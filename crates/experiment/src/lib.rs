@@ -133,6 +133,11 @@ pub struct ExperimentOptions {
     pub reply_timeout: Option<std::time::Duration>,
     /// How the plans are made; `None`: [`PlanStyle::for_seam`].
     pub plan_style: Option<PlanStyle>,
+    /// The server's on-line compensation from the cell's force/torque sensor (with
+    /// `Residual`, both sides use the Ethernet config with the sensor,
+    /// [`rsi_proto::EthernetConfig::with_force_sensor`], unless the cell has one of its own
+    /// that carries it).
+    pub online: rsi_proto::online::OnlineMode,
 }
 
 impl Default for ExperimentOptions {
@@ -143,6 +148,7 @@ impl Default for ExperimentOptions {
             mode: CorrectionMode::Absolute,
             reply_timeout: None,
             plan_style: None,
+            online: rsi_proto::online::OnlineMode::Off,
         }
     }
 }
@@ -260,6 +266,12 @@ pub fn run_experiment(
     sim.controller.mode = opts.mode;
     let mut settings = ServeSettings::default();
     settings.envelope.mode = opts.mode;
+    settings.online.mode = opts.online;
+    if opts.online != rsi_proto::online::OnlineMode::Off
+        && sim.ethernet.send_layout().slot("FTS.Fx").is_none()
+    {
+        sim.ethernet = rsi_proto::EthernetConfig::with_force_sensor();
+    }
     let compensated = run_closed_loop(
         &plan_c.plan,
         &settings,

@@ -141,6 +141,7 @@ fn main() {
             setpoint: p,
             joints_actual: joints,
             joints_setpoint: joints,
+            sensor: None,
         };
         controller.telegram(&state, &mut out);
         if socket.send_to(&out, proxy.addr()).is_err() {

@@ -42,6 +42,7 @@ fn flags_to_bits(f: &CycleFlags, degraded: bool) -> u32 {
         f.plan_swapped,
         degraded,
         f.projection_fallback,
+        f.online_fallback,
     ]
     .iter()
     .enumerate()
@@ -64,13 +65,14 @@ fn flags_from_bits(bits: u32) -> (CycleFlags, bool) {
             limited_rate: b(9),
             plan_swapped: b(10),
             projection_fallback: b(12),
+            online_fallback: b(13),
         },
         b(11),
     )
 }
 
 fn ser_flags<S: Serializer>(f: &CycleFlags, s: S) -> Result<S::Ok, S::Error> {
-    let mut m = s.serialize_map(Some(12))?;
+    let mut m = s.serialize_map(Some(13))?;
     m.serialize_entry("new_session", &f.new_session)?;
     m.serialize_entry("restart", &f.restart)?;
     m.serialize_entry("resumed", &f.resumed)?;
@@ -83,6 +85,7 @@ fn ser_flags<S: Serializer>(f: &CycleFlags, s: S) -> Result<S::Ok, S::Error> {
     m.serialize_entry("limited_rate", &f.limited_rate)?;
     m.serialize_entry("plan_swapped", &f.plan_swapped)?;
     m.serialize_entry("projection_fallback", &f.projection_fallback)?;
+    m.serialize_entry("online_fallback", &f.online_fallback)?;
     m.end()
 }
 

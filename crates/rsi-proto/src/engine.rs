@@ -26,6 +26,7 @@
 use plan::{Axis, PathTracker, PerAxis, PlanEvaluator, TrackerConfig};
 
 use crate::ipoc::Continuity;
+use crate::online::OnlineCompensator;
 
 /// How the controller applies the values we send (the RSI POSCORR object's mode).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
@@ -218,6 +219,11 @@ pub struct CycleInput {
     /// The controller's count of late or missing replies (`Delay` D), if the telegram
     /// carries it.
     pub delay: Option<u64>,
+    /// The reported joint values A1..A6 (AIPos), degrees, if the telegram carries them.
+    pub joints: Option<[f64; 6]>,
+    /// The force/torque sensor's reading (Fx, Fy, Fz in N, Mx, My, Mz in N·m, in its own
+    /// frame), if on-line compensation is on and the telegram carries it.
+    pub wrench: Option<[f64; 6]>,
 }
 
 /// What happened in a cycle (several may hold at once).
@@ -250,6 +256,9 @@ pub struct CycleFlags {
     /// The projection onto the program path needed its fallback search (Newton did not
     /// converge, or left a large residual).
     pub projection_fallback: bool,
+    /// On-line compensation is on but the sensor reading was not used (missing, not finite,
+    /// implausible or frozen): the plan alone.
+    pub online_fallback: bool,
 }
 
 /// The answer to one telegram.
@@ -263,6 +272,8 @@ pub struct CycleOutput {
     pub flags: CycleFlags,
     /// Where on the plan the reported position was found.
     pub path: PathPoint,
+    /// On-line compensation: the filtered measured wrench at the TCP, base frame (N, N·m).
+    pub measured_wrench: Option<[f64; 6]>,
 }
 
 /// Where on the plan a cycle's position was found (the projection onto the program path).
@@ -312,6 +323,8 @@ pub struct EngineCounters {
     /// The largest projection residual seen, µm (the reported position's distance from the
     /// program path, minus the applied correction).
     pub max_residual_um: u64,
+    /// Cycles with on-line compensation on whose sensor reading was not used.
+    pub online_fallbacks: u64,
 }
 
 /// The correction state a session can be resumed from (with the IPOC clock, what a server
@@ -413,6 +426,10 @@ pub struct Engine {
     /// 10^decimals of the values on the wire (relative mode sends increments the controller
     /// adds as printed): `None` sends them unrounded.
     wire_scale: Option<f64>,
+    /// On-line compensation from the measured wrench, when on.
+    online: Option<OnlineCompensator>,
+    /// The last cycle's filtered measured wrench.
+    measured: Option<[f64; 6]>,
 }
 
 fn sanitize(config: &mut EngineConfig) {
@@ -452,7 +469,20 @@ impl Engine {
             path: PathPoint::default(),
             pending: None,
             wire_scale: None,
+            online: None,
+            measured: None,
         }
+    }
+
+    /// Turns on-line compensation on ([`crate::online`]): from the next cycle the plan's
+    /// correction gets the compensation of the measured wrench's difference from the nominal.
+    pub fn set_online(&mut self, online: OnlineCompensator) {
+        self.online = Some(online);
+    }
+
+    /// Whether on-line compensation is on.
+    pub fn online(&self) -> bool {
+        self.online.is_some()
     }
 
     /// The decimals the values are written with (the session core's `decimals`). In
@@ -582,6 +612,9 @@ impl Engine {
         self.replied = false;
         self.target = PerAxis::from(self.tracker.evaluator().correction_at_u(0.0).values);
         self.relocate = true;
+        if let Some(online) = &mut self.online {
+            online.reset();
+        }
         self.phase = if self.stop_requested {
             Phase::Stopping {
                 cycle: u64::from(self.config.ramp_out_cycles),
@@ -624,6 +657,9 @@ impl Engine {
         self.replied = true;
         self.target = PerAxis::from(self.tracker.evaluator().correction_at_u(0.0).values);
         self.relocate = true;
+        if let Some(online) = &mut self.online {
+            online.reset();
+        }
         // HOLDON=0 axes were reset to zero by the controller while we were away.
         let from = snap
             .last_sent
@@ -769,7 +805,17 @@ impl Engine {
                 };
                 let um = (t.residual_mm * 1000.0).min(1e15) as u64;
                 self.counters.max_residual_um = self.counters.max_residual_um.max(um);
-                let values = PerAxis::from(t.correction);
+                let mut values = PerAxis::from(t.correction);
+                if let Some(online) = &mut self.online {
+                    let travel = self.tracker.evaluator().program().tangent_at_s(t.s_mm);
+                    let step = online.step(input.joints, input.wrench, &travel);
+                    self.measured = step.measured;
+                    if step.fault.is_some() {
+                        flags.online_fallback = true;
+                        self.counters.online_fallbacks += 1;
+                    }
+                    values = values.zip_map(step.residual, |v, r| v + r);
+                }
                 if values.is_finite() && !t.flags.held {
                     self.target = values;
                 } else {
@@ -900,6 +946,7 @@ impl Engine {
             total,
             flags,
             path: self.path,
+            measured_wrench: self.measured,
         };
         self.last_output = Some(out);
         out

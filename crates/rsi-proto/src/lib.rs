@@ -40,6 +40,7 @@
 
 pub mod engine;
 pub mod ipoc;
+pub mod online;
 pub mod protocol;
 pub mod session;
 pub mod state;

@@ -111,6 +111,18 @@ pub enum CoreError {
         /// The tag looked for.
         tag: String,
     },
+    /// On-line compensation is on but the SEND list lacks the sensor's values or the joints.
+    #[error(
+        "{config}: the SEND list has no `{tag}`, which on-line compensation reads ({needed}; see config/kuka/RSI_EthernetConfig_fts.xml)"
+    )]
+    MissingOnlineInput {
+        /// The Ethernet config's name.
+        config: String,
+        /// The tag looked for.
+        tag: String,
+        /// What it is.
+        needed: &'static str,
+    },
     /// The RECEIVE list lacks a correction element the plan needs.
     #[error("{config}: the RECEIVE list has no `{tag}`, needed for the plan's axis {axis}")]
     MissingCorrection {
@@ -124,6 +136,9 @@ pub enum CoreError {
     /// The engine settings are invalid.
     #[error("envelope: {0}")]
     Envelope(String),
+    /// The on-line compensation's settings are invalid.
+    #[error("{0}")]
+    Online(String),
 }
 
 /// What happened to one datagram.
@@ -333,6 +348,10 @@ pub struct RsiCore {
     sen: Values,
     /// The reported position's x, y and z slots (y and z may be missing for a plan by x).
     source: [Option<SlotId>; 3],
+    /// The reported joints A1..A6 (AIPos), when the SEND list has them all.
+    joint_slots: Option<[SlotId; 6]>,
+    /// The force/torque sensor's Fx..Mz, when on-line compensation is on.
+    wrench_slots: Option<[SlotId; 6]>,
     correction: PerAxis<Option<SlotId>>,
     applied: Option<PerAxis<Option<SlotId>>>,
     delay: Option<SlotId>,
@@ -369,6 +388,10 @@ impl RsiCore {
         let send = ethernet.send_layout();
         let receive = ethernet.receive_layout();
         let source = position_slots(&ethernet, &config, plan.by_arc_length())?;
+        let joint_slots = (1..=6)
+            .map(|i| send.slot(&format!("AIPos.A{i}")))
+            .collect::<Option<Vec<_>>>()
+            .and_then(|v| <[SlotId; 6]>::try_from(v).ok());
         let correction = correction_slots(&ethernet, &config);
         check_axes(&ethernet, &config, plan.axes())?;
         let holds = correction.map(|slot| {
@@ -402,6 +425,8 @@ impl RsiCore {
             rob,
             sen,
             source,
+            joint_slots,
+            wrench_slots: None,
             correction,
             applied,
             delay,
@@ -416,6 +441,47 @@ impl RsiCore {
             counters: CoreCounters::default(),
             last_input: CycleInput::default(),
         })
+    }
+
+    /// The same session with on-line compensation from a force/torque sensor
+    /// ([`crate::online`]): the sensor's SEND element must carry Fx, Fy, Fz, Mx, My, Mz and the
+    /// SEND list the joints (AIPos A1..A6). `robot` is the planner's model (its stiffness and
+    /// kinematics), `nominal` the wrench the plan's compensation was made for. With the mode
+    /// `off` nothing changes.
+    pub fn with_online(
+        mut self,
+        settings: crate::online::OnlineSettings,
+        robot: deflection::RobotModel,
+        nominal: deflection::ProcessWrench,
+    ) -> Result<Self, CoreError> {
+        if settings.mode == crate::online::OnlineMode::Off {
+            return Ok(self);
+        }
+        settings.validate().map_err(CoreError::Online)?;
+        let send = self.ethernet.send_layout();
+        let name = self.ethernet.source_name().to_string();
+        let mut slots = Vec::with_capacity(6);
+        for attr in ["Fx", "Fy", "Fz", "Mx", "My", "Mz"] {
+            let tag = format!("{}.{attr}", settings.sensor);
+            slots.push(send.slot(&tag).ok_or(CoreError::MissingOnlineInput {
+                config: name.clone(),
+                tag,
+                needed: "the force/torque sensor's Fx Fy Fz Mx My Mz, `online.sensor`",
+            })?);
+        }
+        if self.joint_slots.is_none() {
+            return Err(CoreError::MissingOnlineInput {
+                config: name,
+                tag: "AIPos.A1".into(),
+                needed: "the joints A1..A6, DEF_AIPos",
+            });
+        }
+        self.wrench_slots = <[SlotId; 6]>::try_from(slots).ok();
+        self.engine
+            .set_online(crate::online::OnlineCompensator::new(
+                settings, robot, nominal,
+            ));
+        Ok(self)
     }
 
     /// The same session with another peer policy.
@@ -655,12 +721,22 @@ impl RsiCore {
                         .and_then(|x| Some([x, coordinate(y)?, coordinate(z)?])),
                     _ => None,
                 };
+                let six = |slots: Option<[SlotId; 6]>| {
+                    let slots = slots?;
+                    let mut v = [0.0; 6];
+                    for (v, s) in v.iter_mut().zip(slots) {
+                        *v = rob.get(s)?;
+                    }
+                    Some(v)
+                };
                 (
                     t.ipoc,
                     CycleInput {
                         position,
                         applied,
                         delay,
+                        joints: six(self.joint_slots),
+                        wrench: six(self.wrench_slots),
                     },
                     false,
                 )

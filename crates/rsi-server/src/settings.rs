@@ -89,6 +89,12 @@ pub struct ServeSettings {
     pub envelope: Envelope,
     /// `[realtime]`.
     pub realtime: RealtimeSettings,
+    /// `[online]`: on-line compensation from a force/torque sensor.
+    pub online: rsi_proto::online::OnlineSettings,
+    /// The robot model file (the planner's: kinematics and joint stiffness), for on-line
+    /// compensation; none = the embedded KR500-2MT model. It should be the model the plan was
+    /// made with (the plan names its SHA-256).
+    pub robot: Option<PathBuf>,
     /// pcapng file to record every datagram into (see the README).
     pub record: Option<PathBuf>,
     /// File the session state is kept in, so that a restarted server resumes the
@@ -113,6 +119,8 @@ impl Default for ServeSettings {
             protocol: CoreConfig::default(),
             envelope: Envelope::default(),
             realtime: RealtimeSettings::default(),
+            online: rsi_proto::online::OnlineSettings::default(),
+            robot: None,
             record: None,
             state_file: None,
             plan_watch_ms: None,
@@ -135,6 +143,7 @@ impl ServeSettings {
             &mut s.ethernet_config,
             &mut s.record,
             &mut s.state_file,
+            &mut s.robot,
         ]
         .into_iter()
         .flatten()
@@ -221,13 +230,25 @@ impl ServeSettings {
     ) -> Result<RsiCore, SessionError> {
         let engine = self.engine_config(plan).map_err(SessionError::Envelope)?;
         let policy = self.peer_policy().map_err(SessionError::Controller)?;
-        Ok(RsiCore::new(
+        let core = RsiCore::new(
             ethernet,
             plan::PlanEvaluator::new(plan),
             engine,
             self.protocol.clone(),
         )?
-        .with_policy(policy))
+        .with_policy(policy);
+        if self.online.mode == rsi_proto::online::OnlineMode::Off {
+            return Ok(core);
+        }
+        let robot = match &self.robot {
+            Some(p) => deflection::RobotModel::load(p).map_err(SessionError::Robot)?,
+            None => deflection::RobotModel::kr500_2mt(),
+        };
+        Ok(core.with_online(
+            self.online.clone(),
+            robot,
+            rsi_proto::online::nominal_wrench(plan),
+        )?)
     }
 
     /// Loads what the settings name (the plan file, else the paper's plan; the Ethernet
@@ -299,4 +320,7 @@ pub enum SessionError {
     /// The controller's config cannot carry the plan.
     #[error(transparent)]
     Core(#[from] CoreError),
+    /// The robot model file.
+    #[error(transparent)]
+    Robot(deflection::ModelError),
 }

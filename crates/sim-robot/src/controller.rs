@@ -104,6 +104,10 @@ pub struct ReportedState {
     pub joints_actual: Joints,
     /// ASPos: joint set points, radians.
     pub joints_setpoint: Joints,
+    /// A force/torque sensor's reading (Fx, Fy, Fz N, Mx, My, Mz N·m, in its frame), sent as
+    /// `FTS.Fx` ... `FTS.Mz` when the SEND list has them. `None`: the signal is cut, and the
+    /// controller keeps sending the last value it received (a frozen input).
+    pub sensor: Option<[f64; 6]>,
 }
 
 /// The controller's RSI state.
@@ -119,6 +123,8 @@ pub struct KukaController {
     /// SEND slots: RIst, RSol, AIPos, ASPos (6 each) and Delay.D.
     report_slots: [[Option<SlotId>; 6]; 4],
     delay_slot: Option<SlotId>,
+    /// SEND slots of the force/torque sensor: FTS.Fx .. FTS.Mz.
+    sensor_slots: [Option<SlotId>; 6],
     estr: Option<SlotId>,
     /// Last accepted value of each correction slot.
     last_values: PerAxis<f64>,
@@ -153,9 +159,12 @@ impl KukaController {
             report_slots[3][i] = send.slot(&format!("ASPos.A{}", i + 1));
         }
         let delay_slot = send.slot("Delay.D");
+        let sensor_slots =
+            ["Fx", "Fy", "Fz", "Mx", "My", "Mz"].map(|a| send.slot(&format!("FTS.{a}")));
         Self {
             report_slots,
             delay_slot,
+            sensor_slots,
             ipoc: settings.ipoc_start,
             ethernet,
             settings,
@@ -223,6 +232,13 @@ impl KukaController {
         }
         if let Some(s) = self.delay_slot {
             let _ = self.rob.set(s, self.delay as f64);
+        }
+        if let Some(reading) = state.sensor {
+            for (slot, v) in self.sensor_slots.iter().zip(reading) {
+                if let Some(s) = slot {
+                    let _ = self.rob.set(*s, v);
+                }
+            }
         }
         let layout = self.ethernet.send_layout();
         if layout

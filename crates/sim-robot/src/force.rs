@@ -76,6 +76,10 @@ pub struct ProgramParams {
     pub plunge: Vec<(f64, f64)>,
     /// Set point while welding, N.
     pub weld_force_n: f64,
+    /// Steps of the weld's set point: from this travelled fraction of the seam on, the set
+    /// point is `weld_force_n` times the factor (in order; none: constant).
+    #[serde(default)]
+    pub weld_force_steps: Vec<(f64, f64)>,
     /// Travel speed along the nominal line, mm/min (paper: 300).
     pub speed_mm_per_min: f64,
 }
@@ -85,7 +89,31 @@ impl Default for ProgramParams {
         Self {
             plunge: vec![(600.0, 1.5), (2000.0, 1.5), (8000.0, 2.0)],
             weld_force_n: 8000.0,
+            weld_force_steps: Vec::new(),
             speed_mm_per_min: 300.0,
+        }
+    }
+}
+
+/// The weld's force profile.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ForceProfile {
+    /// The paper's: the plunge, then 8000 N all along.
+    #[default]
+    Nominal,
+    /// A disturbed weld: the plunge, then a plate thickness change that needs 10 % more force
+    /// over the middle third of the seam and 10 % less over the last third (the plan's
+    /// feed-forward assumes 8000 N throughout). With the spindle's force ripple, this is the
+    /// case on-line compensation is for.
+    Disturbed,
+}
+
+impl ForceProfile {
+    /// The weld set point's steps of this profile (see [`ProgramParams::weld_force_steps`]).
+    pub fn steps(self) -> Vec<(f64, f64)> {
+        match self {
+            ForceProfile::Nominal => Vec::new(),
+            ForceProfile::Disturbed => vec![(1.0 / 3.0, 1.10), (2.0 / 3.0, 0.90)],
         }
     }
 }
@@ -103,6 +131,16 @@ pub enum Phase {
 }
 
 impl ProgramParams {
+    /// The weld's set point at travelled fraction `f` of the seam, N.
+    pub fn weld_setpoint(&self, f: f64) -> f64 {
+        let factor = self
+            .weld_force_steps
+            .iter()
+            .rfind(|(from, _)| f >= *from)
+            .map_or(1.0, |(_, k)| *k);
+        self.weld_force_n * factor
+    }
+
     /// Duration of the plunge, s.
     pub fn plunge_s(&self) -> f64 {
         self.plunge.iter().map(|(_, t)| t).sum()
@@ -120,9 +158,10 @@ impl ProgramParams {
         }
         let travelled = (t - acc) * self.speed_mm_per_min / 60.0;
         if travelled >= length_mm {
-            (Phase::Done, self.weld_force_n, 1.0)
+            (Phase::Done, self.weld_setpoint(1.0), 1.0)
         } else {
-            (Phase::Weld, self.weld_force_n, travelled / length_mm)
+            let f = travelled / length_mm;
+            (Phase::Weld, self.weld_setpoint(f), f)
         }
     }
 }

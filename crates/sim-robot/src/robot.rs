@@ -123,6 +123,9 @@ pub struct TrueState {
     pub iterations: u32,
     /// Equilibria solved for the axial force (secant steps).
     pub evaluations: u32,
+    /// The process wrench the robot exerts on the workpiece at the true TCP, base frame:
+    /// force (N) then torque (N·m); what a force/torque sensor measures.
+    pub wrench: [f64; 6],
 }
 
 /// Largest number of fixed-point iterations of one equilibrium.
@@ -488,6 +491,13 @@ impl TrueRobot {
         self.beta = eq.backlash;
         self.warm = Some((eq.q - q_cmd, eq.head));
         self.last_s = at.s_mm;
+        let (fw, mw) = self.wrench_tool(&ProcessLoad {
+            axial_n: f1,
+            spindle_rad,
+            travel: Some(travel),
+        });
+        let r = Self::process_frame(&eq.tcp.rotation, Some(&travel));
+        let (f, m) = (r * fw, r * mw);
         TrueState {
             q_cmd: *q_cmd,
             q_true: eq.q,
@@ -497,6 +507,7 @@ impl TrueRobot {
             seam_s_mm: at.s_mm,
             iterations,
             evaluations,
+            wrench: [f.x, f.y, f.z, m.x, m.y, m.z],
         }
     }
 

@@ -57,6 +57,39 @@ pub struct SimConfig {
     pub force: ForceControlParams,
     /// IK configuration of the program.
     pub configuration: Configuration,
+    /// A force/torque sensor between the flange and the spindle, reported in the telegram as
+    /// `FTS.Fx` ... `FTS.Mz` when the Ethernet config's SEND list has them.
+    pub sensor: SensorSim,
+}
+
+/// The simulated force/torque sensor: it measures the process wrench (tared: the tool's weight
+/// is not in it) in its own frame, fixed on the true flange, with noise.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SensorSim {
+    /// Its frame in the flange frame: x, y, z (mm), A, B, C (degrees).
+    pub pose_in_flange: [f64; 6],
+    /// Standard deviation of the force noise on each axis, N.
+    pub noise_force_n: f64,
+    /// Standard deviation of the torque noise on each axis, N·m.
+    pub noise_torque_nm: f64,
+    /// Seed of the noise.
+    pub seed: u64,
+    /// The signal is cut from this travelled fraction of the seam on (the controller then
+    /// sends its last value, frozen).
+    pub cut_from: Option<f64>,
+}
+
+impl Default for SensorSim {
+    /// At the flange, 5 N and 0.5 N·m of noise (a 10 kN-class six-axis sensor's resolution).
+    fn default() -> Self {
+        Self {
+            pose_in_flange: [0.0; 6],
+            noise_force_n: 5.0,
+            noise_torque_nm: 0.5,
+            seed: 1,
+            cut_from: None,
+        }
+    }
 }
 
 impl SimConfig {
@@ -77,7 +110,46 @@ impl SimConfig {
             process: ProcessParams::default(),
             force: ForceControlParams::default(),
             configuration: Configuration::default(),
+            sensor: SensorSim::default(),
         }
+    }
+}
+
+/// Gaussian noise from a seeded xorshift generator (Box-Muller), deterministic per seed.
+#[derive(Debug, Clone)]
+struct Noise {
+    state: u64,
+    spare: Option<f64>,
+}
+
+impl Noise {
+    fn new(seed: u64) -> Self {
+        Self {
+            state: seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1,
+            spare: None,
+        }
+    }
+
+    /// Uniform in (0, 1).
+    fn uniform(&mut self) -> f64 {
+        // xorshift64*.
+        self.state ^= self.state >> 12;
+        self.state ^= self.state << 25;
+        self.state ^= self.state >> 27;
+        let x = self.state.wrapping_mul(0x2545_F491_4F6C_DD1D);
+        ((x >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+    }
+
+    /// Standard normal.
+    fn gaussian(&mut self) -> f64 {
+        if let Some(v) = self.spare.take() {
+            return v;
+        }
+        let (u1, u2) = (self.uniform(), self.uniform());
+        let r = (-2.0 * u1.ln()).sqrt();
+        let t = std::f64::consts::TAU * u2;
+        self.spare = Some(r * t.sin());
+        r * t.cos()
     }
 }
 
@@ -200,6 +272,7 @@ pub struct Simulation {
     controller: KukaController,
     force: ForceController,
     path: plan::ProgramPath,
+    noise: Noise,
     cycle: u64,
     reported: ReportedState,
     last: Option<TrueState>,
@@ -267,6 +340,7 @@ impl Simulation {
             setpoint: start,
             joints_actual: q,
             joints_setpoint: q,
+            sensor: Some([0.0; 6]),
         };
         Ok(Self {
             controller: KukaController::new(config.ethernet.clone(), config.controller.clone()),
@@ -274,6 +348,7 @@ impl Simulation {
             robot,
             workpiece,
             path,
+            noise: Noise::new(config.sensor.seed),
             cycle: 0,
             reported,
             last: None,
@@ -380,11 +455,13 @@ impl Simulation {
             self.force_saturated += 1;
         }
         // The encoders see the commanded joints, not the deflection.
+        let cut = self.config.sensor.cut_from.is_some_and(|f| s >= f);
         self.reported = ReportedState {
             actual: self.config.model.forward_pose(&q_cmd),
             setpoint: pose,
             joints_actual: q_cmd,
             joints_setpoint: q_cmd,
+            sensor: (!cut).then(|| self.sensor_reading(&state)),
         };
         let p = Vector3::new(state.tcp.x, state.tcp.y, state.tcp.z);
         let commanded = Vector3::new(
@@ -419,6 +496,35 @@ impl Simulation {
             self.completed = true;
         }
         Ok(verdict)
+    }
+
+    /// What the force/torque sensor reads of the true process wrench: in its frame, on the
+    /// true flange (the loaded robot's), the moment about its origin, with noise.
+    fn sensor_reading(&mut self, state: &TrueState) -> [f64; 6] {
+        let w = state.wrench;
+        let flange = self.robot.arm().frames(&state.q_true).flange;
+        let p = self.config.sensor.pose_in_flange;
+        let sensor = flange * KukaPose::new(p[0], p[1], p[2], p[3], p[4], p[5]).to_isometry();
+        let tcp = state.tcp.to_isometry();
+        let f = Vector3::new(w[0], w[1], w[2]);
+        // Moment about the sensor's origin: M_s = M_tcp + (p_tcp - p_s) × F (m).
+        let m = Vector3::new(w[3], w[4], w[5])
+            + (tcp.translation.vector - sensor.translation.vector).cross(&f);
+        let inv = sensor.rotation.inverse();
+        let (fs, ms) = (inv * f, inv * m);
+        let (sf, sm) = (
+            self.config.sensor.noise_force_n,
+            self.config.sensor.noise_torque_nm,
+        );
+        let mut n = || self.noise.gaussian();
+        [
+            fs.x + sf * n(),
+            fs.y + sf * n(),
+            fs.z + sf * n(),
+            ms.x + sm * n(),
+            ms.y + sm * n(),
+            ms.z + sm * n(),
+        ]
     }
 
     /// Per-cycle records so far.

@@ -43,6 +43,10 @@ use super::layout::Layout;
 /// The embedded default config (SEND: RIst, RSol, AIPos, ASPos, Delay; RECEIVE: RKorr X..C).
 pub const DEFAULT_ETHERNET_CONFIG_XML: &str = include_str!("default_ethernet_config.xml");
 
+/// The default config plus a force/torque sensor in SEND (`FTS.Fx` ... `FTS.Mz`), for on-line
+/// compensation (`config/kuka/RSI_EthernetConfig_fts.xml` is the same file).
+pub const FTS_ETHERNET_CONFIG_XML: &str = include_str!("fts_ethernet_config.xml");
+
 /// The type of a value as the config declares it (`TYPE`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum ValueType {
@@ -181,6 +185,13 @@ impl EthernetConfig {
             source,
         })?;
         EthernetConfig::from_xml(&text, &path.display().to_string())
+    }
+
+    /// The embedded config with a force/torque sensor ([`FTS_ETHERNET_CONFIG_XML`]): the
+    /// default one plus SEND `FTS.Fx` ... `FTS.Mz` (DOUBLE, inputs 1..6).
+    pub fn with_force_sensor() -> EthernetConfig {
+        EthernetConfig::from_xml(FTS_ETHERNET_CONFIG_XML, "fts_ethernet_config.xml")
+            .expect("the embedded config with a force/torque sensor is valid")
     }
 
     /// The embedded default ([`DEFAULT_ETHERNET_CONFIG_XML`]): SEND `DEF_RIst`, `DEF_RSol`,

@@ -46,7 +46,8 @@ mod values;
 mod write;
 
 pub use config::{
-    DEFAULT_ETHERNET_CONFIG_XML, ElementDef, EthernetConfig, Index, Section, ValueType,
+    DEFAULT_ETHERNET_CONFIG_XML, ElementDef, EthernetConfig, FTS_ETHERNET_CONFIG_XML, Index,
+    Section, ValueType,
 };
 pub use error::{ConfigError, ConfigErrorKind};
 pub use layout::{Layout, Root, SlotDef, SlotId, WireAttribute, WireElement};

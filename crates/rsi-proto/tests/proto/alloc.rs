@@ -136,3 +136,89 @@ fn ten_thousand_cycles_of_the_session_core_without_allocation() {
     assert_eq!(replies, 10_000);
     assert_eq!(allocations, 0, "{allocations} allocations in 10,000 cycles");
 }
+
+/// On-line compensation (issue 14) adds no allocation to the cycle: the session core with the
+/// force/torque sensor's telegram, `online = "residual"`, 10,000 cycles.
+#[test]
+fn online_compensation_allocates_nothing_per_cycle() {
+    use deflection::{Configuration, KukaPose, RobotModel};
+    use rsi_proto::online::{OnlineMode, OnlineSettings, nominal_wrench};
+    let plan = plan::paper_plan();
+    let robot = RobotModel::kr500_2mt();
+    let config = EthernetConfig::with_force_sensor();
+    let layout = config.send_layout();
+    let mut values = layout.new_values();
+    let telegrams: Vec<Vec<u8>> = (0..10_100u64)
+        .map(|k| {
+            let pose = KukaPose::new(1500.0 - 0.05 * k as f64, 0.0, 1000.0, 0.0, 0.0, 180.0);
+            let q = robot.inverse_pose(&pose, Configuration::default()).unwrap();
+            let p = [pose.x, pose.y, pose.z, pose.a, pose.b, pose.c];
+            for (i, a) in ["X", "Y", "Z", "A", "B", "C"].iter().enumerate() {
+                for e in ["RIst", "RSol"] {
+                    values
+                        .set(layout.slot(&format!("{e}.{a}")).unwrap(), p[i])
+                        .unwrap();
+                }
+            }
+            for i in 0..6 {
+                for e in ["AIPos", "ASPos"] {
+                    let slot = layout.slot(&format!("{e}.A{}", i + 1)).unwrap();
+                    values.set(slot, q[i].to_degrees()).unwrap();
+                }
+            }
+            let f = [3.0, -2.0, 8000.0 + (k % 13) as f64 * 40.0, 1.0, 0.5, -0.2];
+            for (a, v) in ["Fx", "Fy", "Fz", "Mx", "My", "Mz"].iter().zip(f) {
+                values
+                    .set(layout.slot(&format!("FTS.{a}")).unwrap(), v)
+                    .unwrap();
+            }
+            values.set(layout.slot("Delay.D").unwrap(), 0.0).unwrap();
+            let mut out = Vec::new();
+            layout
+                .write(Root::Rob, "KUKA", &values, 1_000 + 4 * k, &mut out, 4)
+                .unwrap();
+            out
+        })
+        .collect();
+    let settings = OnlineSettings {
+        mode: OnlineMode::Residual,
+        ..OnlineSettings::default()
+    };
+    let mut core = RsiCore::new(
+        config.clone(),
+        plan::PlanEvaluator::new(&plan),
+        EngineConfig::from_plan(&plan),
+        CoreConfig::default(),
+    )
+    .unwrap()
+    .with_online(settings, robot, nominal_wrench(&plan))
+    .unwrap();
+    let mut out = Vec::with_capacity(4096);
+    for (k, t) in telegrams[..100].iter().enumerate() {
+        let now = Timestamp::from_nanos(4_000_000 * k as u64);
+        assert!(matches!(
+            core.handle(now, PEER, t, &mut out),
+            Handled::Reply { .. }
+        ));
+    }
+    let mut replies = 0;
+    let mut measured = None;
+    let allocations = allocations(|| {
+        for (k, t) in telegrams[100..].iter().enumerate() {
+            let now = Timestamp::from_nanos(4_000_000 * (100 + k as u64));
+            if let Handled::Reply { output, .. } = core.handle(now, PEER, t, &mut out) {
+                replies += 1;
+                measured = output.measured_wrench;
+            }
+        }
+    });
+    assert_eq!(replies, 10_000);
+    assert_eq!(allocations, 0, "{allocations} allocations in 10,000 cycles");
+    // The sensor was read every cycle (no fallback) and the measured wrench reached the output.
+    assert_eq!(core.engine().counters().online_fallbacks, 0);
+    let force = measured.map(|w| (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]).sqrt());
+    assert!(
+        force.is_some_and(|f| (f - 8240.0).abs() < 300.0),
+        "{measured:?}"
+    );
+}

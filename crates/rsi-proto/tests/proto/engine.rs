@@ -219,7 +219,7 @@ fn relative_mode_sends_increments_that_sum_to_the_absolute_correction() {
         CycleInput {
             position: Some([1200.0, 0.0, 0.0]),
             applied: Some(applied),
-            delay: None,
+            ..CycleInput::default()
         },
     ));
     let a = abs.step(&at(600, 1200.0));
@@ -265,7 +265,7 @@ proptest! {
                 _ => ipoc + 1,
             };
             if stop && k % 97 == 0 { e.request_stop(); }
-            let input = CycleInput { position: Some([x, 0.0, 0.0]), applied: relative.then_some(applied), delay: None };
+            let input = CycleInput { position: Some([x, 0.0, 0.0]), applied: relative.then_some(applied), ..CycleInput::default() };
             // A telegram the tracker does not answer (stale, an unconfirmed jump) reaches no
             // engine.
             let Some(out) = e.try_step(ipoc, &input) else { continue };

@@ -11,6 +11,7 @@ mod clock;
 mod configs;
 mod engine;
 mod hostile;
+mod online;
 mod props;
 mod session;
 mod telegram;
