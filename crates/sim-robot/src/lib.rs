@@ -6,7 +6,9 @@
 //! - [`robot`], [`workpiece`], [`force`]: the physics and the program; [`truth`]: the ground
 //!   truth's effects and parameters; [`arm`]: the true arm's own kinematics (product of
 //!   exponentials), independent of the planner's;
-//! - [`sim`]: one cycle at a time, sans-IO; [`udp`]: the same over a real socket.
+//! - [`sim`]: one cycle at a time, sans-IO; [`udp`]: the same over a real socket;
+//! - [`tracker`]: a stiffness-measurement campaign, the robot held under static loads and a
+//!   laser tracker reading targets on its tool.
 
 // Six-axis arrays (x, y, z, A, B, C) are indexed in parallel throughout.
 #![allow(clippy::needless_range_loop)]
@@ -18,6 +20,7 @@ pub mod report;
 pub mod robot;
 pub mod sim;
 pub mod spline;
+pub mod tracker;
 pub mod truth;
 pub mod udp;
 pub mod workpiece;

@@ -70,6 +70,33 @@ impl ProcessParams {
     }
 }
 
+/// A static load on the TCP, as a stiffness-measurement campaign applies it (a weight, a
+/// cylinder against a fixture, pressing on a load cell): the wrench the robot exerts on the
+/// load at the TCP (force N, torque N·m about the TCP), the same sign as the process wrench.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TcpLoad {
+    /// Force (N) and torque about the TCP (N·m) the robot exerts on the load.
+    pub wrench: Wrench,
+    /// The frame of the components.
+    pub frame: TcpLoadFrame,
+}
+
+/// The frame a [`TcpLoad`]'s components are given in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TcpLoadFrame {
+    /// The tool frame: the load turns with the (deflected) tool, as the process wrench does.
+    Tool,
+    /// The base frame: the load keeps its direction in space (a hanging weight).
+    Base,
+}
+
+/// What loads an equilibrium besides gravity.
+#[derive(Debug, Clone, Copy)]
+enum Applied<'a> {
+    Process(&'a ProcessLoad),
+    Tcp(&'a TcpLoad),
+}
+
 /// The process load of one equilibrium.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ProcessLoad {
@@ -214,16 +241,24 @@ impl TrueRobot {
         &self,
         frames: &ArmFrames,
         head: &Vector6<f64>,
-        process: Option<&ProcessLoad>,
+        applied: Option<Applied<'_>>,
     ) -> (Vector6<f64>, Vector6<f64>) {
         let head_pose = self.head_pose(&frames.flange, head);
         let tcp = head_pose * self.arm.tool();
         let p = tcp.translation.vector;
-        // What the workpiece exerts on the robot: the opposite of W, which turns with the tool.
-        let (f, m) = match process {
-            Some(load) => {
+        // What the workpiece (or the load) exerts on the robot: the opposite of W, which turns
+        // with the tool unless it is given in the base frame.
+        let (f, m) = match applied {
+            Some(Applied::Process(load)) => {
                 let (fw, mw) = self.wrench_tool(load);
                 (-(tcp.rotation * fw), -(tcp.rotation * mw))
+            }
+            Some(Applied::Tcp(load)) => {
+                let (fw, mw) = (load.wrench.force, load.wrench.torque);
+                match load.frame {
+                    TcpLoadFrame::Tool => (-(tcp.rotation * fw), -(tcp.rotation * mw)),
+                    TcpLoadFrame::Base => (-fw, -mw),
+                }
             }
             None => (Vector3::zeros(), Vector3::zeros()),
         };
@@ -269,7 +304,20 @@ impl TrueRobot {
         process: Option<&ProcessLoad>,
         warm: Option<(Vector6<f64>, Vector6<f64>)>,
     ) -> Equilibrium {
-        self.equilibrium_from(q_cmd, process, warm, None)
+        self.equilibrium_from(q_cmd, process.map(Applied::Process), warm, None)
+    }
+
+    /// The robot commanded to `q_cmd` (rad) and held there under a static load at the TCP
+    /// (none: only gravity, if on), as in a stiffness measurement: the static equilibrium from
+    /// the backlash state the robot is in, which it then keeps (so that loading and unloading
+    /// in turn show the joints' lost motion). Not for the weld: see [`TrueRobot::settle`].
+    pub fn hold(&mut self, q_cmd: &Joints, load: Option<&TcpLoad>) -> Equilibrium {
+        let eq = self.equilibrium_from(q_cmd, load.map(Applied::Tcp), None, None);
+        self.beta = eq.backlash;
+        self.warm = None;
+        self.slope = None;
+        self.last_s = f64::NAN;
+        eq
     }
 
     /// [`TrueRobot::equilibrium`], with the frames at `q_cmd` when the caller has them (the
@@ -277,7 +325,7 @@ impl TrueRobot {
     fn equilibrium_from(
         &self,
         q_cmd: &Vector6<f64>,
-        process: Option<&ProcessLoad>,
+        applied: Option<Applied<'_>>,
         warm: Option<(Vector6<f64>, Vector6<f64>)>,
         frames_at_cmd: Option<&ArmFrames>,
     ) -> Equilibrium {
@@ -294,7 +342,7 @@ impl TrueRobot {
                 Some(f) if !iterate => *f,
                 _ => self.arm.frames(&q),
             };
-            let (tau, head_new) = self.loads(&frames, &head, process);
+            let (tau, head_new) = self.loads(&frames, &head, applied);
             let beta = self.play(&tau);
             let q_new = q_cmd + beta + c.component_mul(&tau);
             iterations += 1;
@@ -327,7 +375,11 @@ impl TrueRobot {
         eq: &Equilibrium,
         process: Option<&ProcessLoad>,
     ) -> Vector6<f64> {
-        let (tau, _) = self.loads(&self.arm.frames(&eq.q), &eq.head, process);
+        let (tau, _) = self.loads(
+            &self.arm.frames(&eq.q),
+            &eq.head,
+            process.map(Applied::Process),
+        );
         let beta = self.play(&tau);
         (eq.q - q_cmd - beta).component_div(self.arm.compliance()) - tau
     }
@@ -357,7 +409,8 @@ impl TrueRobot {
                 axial_n: axial,
                 spindle_rad,
             };
-            let eq = self.equilibrium_from(q_cmd, Some(&load), warm, at_cmd.as_ref());
+            let eq =
+                self.equilibrium_from(q_cmd, Some(Applied::Process(&load)), warm, at_cmd.as_ref());
             let p = eq.tcp.translation.vector * 1e3;
             let at = workpiece.locate(&p, last_s);
             let pen = workpiece.penetration(&at);

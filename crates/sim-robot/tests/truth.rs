@@ -266,3 +266,154 @@ fn deviations_have_the_documented_directions() {
         "ahead of the reference: {d:?}"
     );
 }
+
+/// A static load at the TCP (a stiffness measurement, `TrueRobot::hold`): under the linear
+/// truth, the planner's law with the load in the tool frame, or in the base frame turned by the
+/// tool rotation at q_cmd (the same load then); under the equilibrium, in equilibrium.
+#[test]
+fn held_under_a_tcp_load_the_robot_deflects_by_the_linear_law_or_in_equilibrium() {
+    use sim_robot::robot::{TcpLoad, TcpLoadFrame};
+    let model = RobotModel::kr500_2mt();
+    let errors = [0.2, -0.1, 0.15, 0.0, 0.1, -0.2];
+    let mut robot = TrueRobot::new(&TruthModel::linear(), errors, ProcessParams::default());
+    let k = model.stiffness();
+    let wrench = deflection::Wrench::new([1200.0, -2500.0, 6000.0], [40.0, -90.0, 700.0]);
+    for pose in paper_poses().iter().step_by(17) {
+        let q = model.inverse_pose(pose, Configuration::default()).unwrap();
+        let unloaded = robot.hold(&q, None);
+        assert!(
+            (unloaded.q - q).amax() == 0.0,
+            "no load, no gravity: no deflection"
+        );
+        let tool = TcpLoad {
+            wrench,
+            frame: TcpLoadFrame::Tool,
+        };
+        let loaded = robot.hold(&q, Some(&tool));
+        let w = wrench.rotated(&model.tool_rotation(&q)).to_vector();
+        let c = Vector6::from_fn(|i, _| (1.0 + errors[i]) / k[i]);
+        let dq = -(model.jacobian(&q).transpose() * w).component_mul(&c);
+        assert!(
+            (loaded.q - (q + dq)).amax() < 1e-15,
+            "{} vs {}",
+            loaded.q,
+            q + dq
+        );
+        let base = TcpLoad {
+            wrench: wrench.rotated(&model.tool_rotation(&q)),
+            frame: TcpLoadFrame::Base,
+        };
+        let same = robot.hold(&q, Some(&base));
+        assert!((same.q - loaded.q).amax() < 1e-15);
+    }
+    // In equilibrium the tool-frame load turns with the tool and the base-frame one does not:
+    // they differ, and each is an equilibrium.
+    let mut t = TruthModel::linear();
+    t.effects.set(Effect::Equilibrium, true);
+    let mut robot = TrueRobot::new(&t, [0.0; 6], ProcessParams::default());
+    let q = model
+        .inverse_pose(&paper_poses()[30], Configuration::default())
+        .unwrap();
+    let tool = TcpLoad {
+        wrench,
+        frame: TcpLoadFrame::Tool,
+    };
+    let base = TcpLoad {
+        wrench: wrench.rotated(&model.tool_rotation(&q)),
+        frame: TcpLoadFrame::Base,
+    };
+    let a = robot.hold(&q, Some(&tool));
+    let b = robot.hold(&q, Some(&base));
+    let d = (a.tcp.translation.vector - b.tcp.translation.vector).norm() * 1e3;
+    assert!(
+        d > 1e-4 && d < 0.1,
+        "follower and fixed loads differ by {d} mm"
+    );
+    assert!(a.iterations > 1 && a.iterations < sim_robot::robot::MAX_ITERATIONS);
+}
+
+/// The laser tracker's noise: σ = 0.02 mm + 10 µm/m of distance per coordinate, Gaussian,
+/// independent, seeded.
+#[test]
+fn the_tracker_reads_with_the_documented_noise() {
+    use sim_robot::tracker::LaserTracker;
+    let tracker = LaserTracker::beside_the_paper_seam();
+    let p = Vector3::from(tracker.position_mm) + Vector3::new(0.0, -2000.0, 0.0);
+    assert!((tracker.sigma_at(&p) - 0.04).abs() < 1e-12);
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let n = 4000;
+    let reads: Vec<Vector3<f64>> = (0..n).map(|_| tracker.read(&p, &mut rng) - p).collect();
+    for k in 0..3 {
+        let mean = reads.iter().map(|r| r[k]).sum::<f64>() / n as f64;
+        let sd = (reads.iter().map(|r| (r[k] - mean).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt();
+        assert!(mean.abs() < 3.0 * 0.04 / (n as f64).sqrt(), "mean {mean}");
+        assert!((sd / 0.04 - 1.0).abs() < 0.05, "standard deviation {sd} mm");
+    }
+    // The coordinates are independent.
+    let cov = reads.iter().map(|r| r[0] * r[1]).sum::<f64>() / n as f64;
+    assert!(cov.abs() < 3.0 * 0.04 * 0.04 / (n as f64).sqrt(), "{cov}");
+}
+
+/// A campaign is reproducible from its seed, and with backlash a load and its release move the
+/// gears (what the joints' lost motion adds to a measured displacement).
+#[test]
+fn a_campaign_is_seeded_and_shows_the_lost_motion() {
+    use sim_robot::robot::{TcpLoad, TcpLoadFrame};
+    use sim_robot::tracker::{Campaign, LaserTracker, Target};
+    let model = RobotModel::kr500_2mt();
+    let q = model
+        .inverse_pose(&paper_poses()[10], Configuration::default())
+        .unwrap();
+    let load = TcpLoad {
+        wrench: deflection::Wrench::new([0.0, 0.0, 8000.0], [0.0; 3]),
+        frame: TcpLoadFrame::Tool,
+    };
+    let targets = vec![Target {
+        name: "smr1".into(),
+        tool_mm: [150.0, 0.0, -200.0],
+    }];
+    let campaign = |truth: &TruthModel, seed| {
+        Campaign::new(
+            TrueRobot::new(truth, [0.0; 6], ProcessParams::default()),
+            LaserTracker::beside_the_paper_seam(),
+            targets.clone(),
+            seed,
+        )
+    };
+    let (mut a, mut b, mut c) = (
+        campaign(&TruthModel::linear(), 5),
+        campaign(&TruthModel::linear(), 5),
+        campaign(&TruthModel::linear(), 6),
+    );
+    let (ra, rb, rc) = (
+        a.measure(&q, &load),
+        b.measure(&q, &load),
+        c.measure(&q, &load),
+    );
+    assert_eq!(ra.targets, rb.targets);
+    assert_ne!(ra.targets[0].loaded_mm, rc.targets[0].loaded_mm);
+    assert_eq!(ra.targets[0].true_loaded_mm, rc.targets[0].true_loaded_mm);
+    // With backlash (and gravity holding the gears), a second identical pair starts where the
+    // first one's release left the gears.
+    let mut t = TruthModel::linear();
+    t.effects.set(Effect::Backlash, true);
+    t.effects.set(Effect::Gravity, true);
+    let mut d = campaign(&t, 5);
+    let first = d.measure(&q, &load);
+    let second = d.measure(&q, &load);
+    let moved = |r: &sim_robot::tracker::PairReading| {
+        (r.targets[0].true_loaded_mm - r.targets[0].true_unloaded_mm).norm()
+    };
+    let linear = moved(&ra);
+    assert!(
+        (moved(&first) - linear).abs() > 0.01,
+        "backlash adds to the displacement: {} vs {linear} mm",
+        moved(&first)
+    );
+    eprintln!(
+        "backlash: first pair unloaded {:?}, second {:?} (rad)",
+        first.unloaded.backlash.as_slice(),
+        second.unloaded.backlash.as_slice()
+    );
+    assert_ne!(first.unloaded.backlash, second.unloaded.backlash);
+}
