@@ -21,7 +21,7 @@
 //! its y axis along base +y (KUKA ABC (0, 90, 0)); the tool frame is fixed on the flange.
 //!
 //! Every joint of this arm is revolute, so the screw of axis i is (ω_i, -ω_i × r_i) and
-//! T(q) = e^[S1]q1 · ... · e^[S6]q6 · M.
+//! T(q) = e^\[S1\]q1 · ... · e^\[S6\]q6 · M.
 
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3, Vector6};
 
