@@ -29,6 +29,11 @@ enum Command {
     /// A UDP proxy between a controller and an RSI server that injects loss, duplication,
     /// reordering and stalls, for fault tests by hand.
     Proxy(cmd::proxy::ProxyArgs),
+    /// Joint stiffness from measured loaded/unloaded pose pairs (laser tracker), by
+    /// non-negative least squares on Eq. 6; `--suggest-poses N`: measurement poses to take.
+    Identify(cmd::identify::IdentifyArgs),
+    /// A stiffness-measurement campaign on the simulated true robot: what a laser tracker sees.
+    SimMeasure(cmd::identify::SimMeasureArgs),
     #[command(flatten)]
     Finishing(cmd::finishing::Command),
 }
@@ -44,6 +49,8 @@ fn main() -> std::process::ExitCode {
         Command::Experiment(a) => cmd::sim::experiment(a),
         Command::Replay(a) => cmd::replay::replay(a),
         Command::Proxy(a) => cmd::proxy::proxy(a),
+        Command::Identify(a) => cmd::identify::identify(a),
+        Command::SimMeasure(a) => cmd::identify::sim_measure(a),
         Command::Finishing(c) => cmd::finishing::run(c),
     };
     match result {

@@ -2,6 +2,7 @@
 
 pub mod common;
 pub mod finishing;
+pub mod identify;
 pub mod plan;
 pub mod proxy;
 pub mod replay;

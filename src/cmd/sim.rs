@@ -49,6 +49,81 @@ fn parse_cycle(s: &str) -> Result<u32, String> {
     }
 }
 
+/// Parses the true robot's compliance errors: one value for every joint or six
+/// comma-separated values (joints 1 to 6), each finite and > -1.
+pub fn parse_compliance_errors(s: &str) -> Result<[f64; 6], String> {
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    let mut v = Vec::with_capacity(6);
+    for p in &parts {
+        let x = p
+            .parse::<f64>()
+            .ok()
+            .filter(|x| x.is_finite() && *x > -1.0)
+            .ok_or_else(|| format!("`{p}` is not a finite number > -1 (in `{s}`)"))?;
+        v.push(x);
+    }
+    match v.len() {
+        1 => Ok([v[0]; 6]),
+        6 => Ok([v[0], v[1], v[2], v[3], v[4], v[5]]),
+        n => Err(format!(
+            "expected one value for every joint or six comma-separated values (joints 1 to 6), got {n} in `{s}`"
+        )),
+    }
+}
+
+/// The compliance errors for messages: `+10 %`, or `+20/-10/+15/+0/+10/-20 %` per joint.
+pub fn format_compliance_errors(e: &[f64; 6]) -> String {
+    if e.iter().all(|x| *x == e[0]) {
+        format!("{:+.0} %", e[0] * 100.0)
+    } else {
+        let v: Vec<String> = e.iter().map(|x| format!("{:+.0}", x * 100.0)).collect();
+        format!("{} %", v.join("/"))
+    }
+}
+
+/// The simulated robot: its joints' compliance errors and the ground truth (shared by `sim`,
+/// `experiment` and `sim-measure`).
+#[derive(Args, Debug, Clone)]
+pub struct TrueRobotArgs {
+    /// The true robot is this much softer than the planner's model (0.1 = 10 % more
+    /// compliance): one value for every joint, or six comma-separated values E1,...,E6.
+    #[arg(
+        long,
+        value_name = "E|E1,...,E6",
+        default_value = "0",
+        allow_hyphen_values = true,
+        value_parser = parse_compliance_errors
+    )]
+    pub stiffness_error: [f64; 6],
+    /// The simulated robot and plate (the ground truth).
+    #[arg(long, value_enum, default_value_t = TruthArg::Full)]
+    pub truth: TruthArg,
+    /// Effects of the full truth to switch off, comma-separated: equilibrium, gravity, teach,
+    /// spindle, backlash, ripple, plate.
+    #[arg(long, value_name = "EFFECT,...", value_delimiter = ',')]
+    pub truth_without: Vec<sim_robot::Effect>,
+    /// Effects to switch on (e.g. on top of `--truth linear`), same names.
+    #[arg(long, value_name = "EFFECT,...", value_delimiter = ',')]
+    pub truth_with: Vec<sim_robot::Effect>,
+}
+
+impl TrueRobotArgs {
+    /// The ground truth the options select.
+    pub fn truth(&self) -> sim_robot::TruthModel {
+        let mut t = match self.truth {
+            TruthArg::Full => sim_robot::TruthModel::full(),
+            TruthArg::Linear => sim_robot::TruthModel::linear(),
+        };
+        for e in &self.truth_with {
+            t.effects.set(*e, true);
+        }
+        for e in &self.truth_without {
+            t = t.without(*e);
+        }
+        t
+    }
+}
+
 /// The cell's settings shared by `sim` and `experiment`.
 #[derive(Args, Debug, Clone)]
 pub struct CellArgs {
@@ -64,19 +139,8 @@ pub struct CellArgs {
     /// Correction mode of the controller (and of our server in `experiment`).
     #[arg(long, value_enum, default_value_t = ModeArg::Absolute)]
     pub mode: ModeArg,
-    /// The true robot is this much softer than the planner's model (0.1 = 10 %), every joint.
-    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
-    pub stiffness_error: f64,
-    /// The simulated robot and plate (the ground truth).
-    #[arg(long, value_enum, default_value_t = TruthArg::Full)]
-    pub truth: TruthArg,
-    /// Effects of the full truth to switch off, comma-separated: equilibrium, gravity, teach,
-    /// spindle, backlash, ripple, plate.
-    #[arg(long, value_name = "EFFECT,...", value_delimiter = ',')]
-    pub truth_without: Vec<sim_robot::Effect>,
-    /// Effects to switch on (e.g. on top of `--truth linear`), same names.
-    #[arg(long, value_name = "EFFECT,...", value_delimiter = ',')]
-    pub truth_with: Vec<sim_robot::Effect>,
+    #[command(flatten)]
+    pub true_robot: TrueRobotArgs,
     /// Rejected replies in a row before the controller breaks off (ETHERNET Timeout).
     #[arg(long, default_value_t = 100)]
     pub timeout: u32,
@@ -105,17 +169,12 @@ impl CellArgs {
             }
         }
         anyhow::ensure!(
-            self.stiffness_error.is_finite() && self.stiffness_error > -1.0,
-            "--stiffness-error must be a finite number > -1, got {}",
-            self.stiffness_error
-        );
-        anyhow::ensure!(
             self.speed.is_finite() && self.speed > 0.0,
             "--speed must be a positive number of mm/min, got {}",
             self.speed
         );
-        cfg.compliance_error = [self.stiffness_error; 6];
-        cfg.truth = self.truth();
+        cfg.compliance_error = self.true_robot.stiffness_error;
+        cfg.truth = self.true_robot.truth();
         cfg.cycle_s = f64::from(self.cycle_ms) / 1000.0;
         cfg.controller.timeout_budget = self.timeout;
         cfg.controller.ipoc_start = self.ipoc_start;
@@ -123,20 +182,6 @@ impl CellArgs {
         cfg.controller.mode = self.mode();
         cfg.program.speed_mm_per_min = self.speed;
         Ok(cfg)
-    }
-
-    fn truth(&self) -> sim_robot::TruthModel {
-        let mut t = match self.truth {
-            TruthArg::Full => sim_robot::TruthModel::full(),
-            TruthArg::Linear => sim_robot::TruthModel::linear(),
-        };
-        for e in &self.truth_with {
-            t.effects.set(*e, true);
-        }
-        for e in &self.truth_without {
-            t = t.without(*e);
-        }
-        t
     }
 
     fn mode(&self) -> CorrectionMode {
@@ -305,17 +350,27 @@ pub struct ExperimentArgs {
     pub out: PathBuf,
     #[command(flatten)]
     pub cell: CellArgs,
+    /// The planner's robot model (TOML, e.g. one `fsw-rsi identify -o` wrote); default: the
+    /// controller's, the embedded KR500-2MT. The true robot stays the simulator's, with
+    /// `--stiffness-error`.
+    #[arg(long, value_name = "FILE.toml")]
+    pub robot: Option<PathBuf>,
     /// Print the summary as one JSON object (and nothing else on stdout).
     #[arg(long)]
     pub json: bool,
 }
 
 pub fn experiment(args: ExperimentArgs) -> anyhow::Result<()> {
+    let planner_robot = match &args.robot {
+        Some(p) => Some(plan::load_robot(Some(p))?),
+        None => None,
+    };
     let opts = ExperimentOptions {
         sim: args.cell.config()?,
         pace: args.cell.pace(),
         mode: args.cell.mode(),
         reply_timeout: args.cell.reply_timeout(),
+        planner_robot,
     };
     let t0 = std::time::Instant::now();
     let mut comp = progress_printer("compensated");
@@ -343,11 +398,12 @@ pub fn experiment(args: ExperimentArgs) -> anyhow::Result<()> {
         return Ok(());
     }
     println!(
-        "The paper's experiment (KR500-2MT, 8000 N, {} mm/min, {} ms cycle, truth: {}, true joints {:+.0} % compliance), {:.1} s",
+        "The paper's experiment (KR500-2MT, 8000 N, {} mm/min, {} ms cycle, truth: {}, true joints {} compliance, planner's model: {}), {:.1} s",
         args.cell.speed,
         args.cell.cycle_ms,
         report.truth.label(),
-        args.cell.stiffness_error * 100.0,
+        format_compliance_errors(&args.cell.true_robot.stiffness_error),
+        report.planner_robot.source,
         t0.elapsed().as_secs_f64()
     );
     print!("{}", report.table());

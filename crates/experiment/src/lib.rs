@@ -131,6 +131,9 @@ pub struct ExperimentOptions {
     pub mode: CorrectionMode,
     /// How long the controller waits for a reply (default: one cycle).
     pub reply_timeout: Option<std::time::Duration>,
+    /// The planner's robot model and where it came from (e.g. an identified stiffness);
+    /// default: the controller's, `sim.model`. The true robot is the simulator's either way.
+    pub planner_robot: Option<(deflection::RobotModel, plan::format::RobotInfo)>,
 }
 
 impl Default for ExperimentOptions {
@@ -140,6 +143,7 @@ impl Default for ExperimentOptions {
             pace: Pace::Fast,
             mode: CorrectionMode::Absolute,
             reply_timeout: None,
+            planner_robot: None,
         }
     }
 }
@@ -159,6 +163,10 @@ pub struct ExperimentReport {
     pub truth: sim_robot::TruthModel,
     /// The true robot's compliance relative to the truth's, per joint (0.1: 10 % softer).
     pub compliance_error: [f64; 6],
+    /// The planner's robot model: where it came from.
+    pub planner_robot: plan::format::RobotInfo,
+    /// Its joint stiffness, N·m/rad.
+    pub planner_stiffness: [f64; 6],
 }
 
 /// The paper's figures (section 4.2): RMS lateral deviation with the compensated path and with
@@ -176,6 +184,23 @@ pub fn reduction_percent(compensated: f64, uncompensated: f64) -> f64 {
 
 /// Plans the paper's path with the cell's robot model (compensated and not).
 pub fn paper_plans(sim: &SimConfig) -> Result<(PlanOutcome, PlanOutcome), ExperimentError> {
+    let (robot, mut info) = plan::load_robot(None)?;
+    let robot = if robot == sim.model {
+        robot
+    } else {
+        info.name = sim.model.name.clone();
+        info.source = "<experiment model>".into();
+        sim.model.clone()
+    };
+    plans_with(sim, &robot, info)
+}
+
+/// Plans the cell's seam with the planner's robot model `robot` (compensated and not).
+pub fn plans_with(
+    sim: &SimConfig,
+    robot: &deflection::RobotModel,
+    info: plan::format::RobotInfo,
+) -> Result<(PlanOutcome, PlanOutcome), ExperimentError> {
     let path = plan::PosePath {
         source: "<experiment seam>".into(),
         lines: (1..=sim.seam.len() as u64).collect(),
@@ -188,15 +213,7 @@ pub fn paper_plans(sim: &SimConfig) -> Result<(PlanOutcome, PlanOutcome), Experi
     } else {
         path
     };
-    let (robot, mut info) = plan::load_robot(None)?;
-    let robot = if robot == sim.model {
-        robot
-    } else {
-        info.name = sim.model.name.clone();
-        info.source = "<experiment model>".into();
-        sim.model.clone()
-    };
-    let req = plan::PlanRequest::paper(&path, &robot, info);
+    let req = plan::PlanRequest::paper(&path, robot, info);
     let compensated = plan::build_plan(&req)?;
     let mut req = req.clone();
     req.compensate.clear();
@@ -209,7 +226,15 @@ pub fn run_experiment(
     opts: &ExperimentOptions,
     mut progress: impl FnMut(&str, u64, u64),
 ) -> Result<ExperimentReport, ExperimentError> {
-    let (plan_c, plan_u) = paper_plans(&opts.sim)?;
+    let (plan_c, plan_u) = match &opts.planner_robot {
+        Some((robot, info)) => plans_with(&opts.sim, robot, info.clone())?,
+        None => paper_plans(&opts.sim)?,
+    };
+    let planner_robot = plan_c.plan.inputs.robot.clone();
+    let planner_stiffness = match &opts.planner_robot {
+        Some((robot, _)) => robot.stiffness().into(),
+        None => opts.sim.model.stiffness().into(),
+    };
     let mut sim = opts.sim.clone();
     sim.controller.mode = opts.mode;
     let mut settings = ServeSettings::default();
@@ -239,6 +264,8 @@ pub fn run_experiment(
         uncompensated,
         truth,
         compliance_error,
+        planner_robot,
+        planner_stiffness,
     })
 }
 
@@ -316,6 +343,12 @@ impl ExperimentReport {
             "truth": self.truth.label(),
             "effects": self.truth.effects,
             "compliance_error": self.compliance_error,
+            "planner_robot": {
+                "name": self.planner_robot.name,
+                "source": self.planner_robot.source,
+                "sha256": self.planner_robot.sha256,
+                "stiffness": self.planner_stiffness,
+            },
             "compensated": run(&self.compensated),
             "uncompensated": run(&self.uncompensated),
             "reduction_rms_lateral_percent": self.reduction_rms_lateral_percent(),

@@ -529,3 +529,39 @@ fn the_model_file_keeps_everything_but_the_stiffness() {
     let e = identify::model_file::with_stiffness(&bad, "bad.toml", &k, "").unwrap_err();
     assert!(e.to_string().contains("bad.toml"), "{e}");
 }
+
+/// The linear form's own error: noise-free pairs of the default design at the identification's
+/// loads (8000 N axial, 3000 N lateral, 1000 N·m) made with the exact kinematics give the
+/// stiffness back to within 1 % (the second-order term of the deflected kinematics, largest on
+/// A2 and A3, about 0.5 %), and the error shrinks with the load.
+#[test]
+fn the_linear_form_errs_by_the_deflections_second_order_term() {
+    let model = RobotModel::kr500_2mt();
+    let k = model.stiffness();
+    let e = [0.2, -0.1, 0.15, 0.0, 0.1, -0.2];
+    let k_true: [f64; 6] = std::array::from_fn(|i| k[i] / (1.0 + e[i]));
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    let opts = IdentifyOptions {
+        noise_mm: 1e-6,
+        ..IdentifyOptions::default()
+    };
+    let mut worst = Vec::new();
+    for scale in [1.0, 0.1] {
+        let loads = ["axial", "lateral-x", "lateral-y", "twist"];
+        let m = synthesize(&k_true, &design_pairs(&loads, scale), false, 0.0, &mut rng);
+        let r = identify(&model, &m, &opts).unwrap();
+        let dev: Vec<f64> = r
+            .joints
+            .iter()
+            .zip(k_true)
+            .map(|(j, k)| j.stiffness / k - 1.0)
+            .collect();
+        eprintln!("loads x {scale}: stiffness error {dev:+.4?}");
+        worst.push(dev.iter().fold(0.0f64, |a, d| a.max(d.abs())));
+    }
+    assert!(worst[0] < 0.01, "{worst:?}");
+    assert!(
+        worst[1] < 0.15 * worst[0],
+        "not linear in the load: {worst:?}"
+    );
+}
