@@ -138,6 +138,9 @@ pub struct ExperimentOptions {
     /// [`rsi_proto::EthernetConfig::with_force_sensor`], unless the cell has one of its own
     /// that carries it).
     pub online: rsi_proto::online::OnlineMode,
+    /// The planner's robot model and where it came from (e.g. an identified stiffness);
+    /// default: the controller's, `sim.model`. The true robot is the simulator's either way.
+    pub planner_robot: Option<(deflection::RobotModel, plan::format::RobotInfo)>,
 }
 
 impl Default for ExperimentOptions {
@@ -149,6 +152,7 @@ impl Default for ExperimentOptions {
             reply_timeout: None,
             plan_style: None,
             online: rsi_proto::online::OnlineMode::Off,
+            planner_robot: None,
         }
     }
 }
@@ -191,6 +195,10 @@ pub struct ExperimentReport {
     pub truth: sim_robot::TruthModel,
     /// The true robot's compliance relative to the truth's, per joint (0.1: 10 % softer).
     pub compliance_error: [f64; 6],
+    /// The planner's robot model: where it came from.
+    pub planner_robot: plan::format::RobotInfo,
+    /// Its joint stiffness, N·m/rad.
+    pub planner_stiffness: [f64; 6],
 }
 
 /// The paper's figures (section 4.2): RMS lateral deviation with the compensated path and with
@@ -211,10 +219,37 @@ pub fn paper_plans(sim: &SimConfig) -> Result<(PlanOutcome, PlanOutcome), Experi
     plans(sim, PlanStyle::for_seam(&sim.seam))
 }
 
+/// The cell's robot model as the planner's (the embedded model's description when it is the
+/// embedded model).
+fn cell_robot(
+    sim: &SimConfig,
+) -> Result<(deflection::RobotModel, plan::format::RobotInfo), ExperimentError> {
+    let (robot, mut info) = plan::load_robot(None)?;
+    Ok(if robot == sim.model {
+        (robot, info)
+    } else {
+        info.name = sim.model.name.clone();
+        info.source = "<experiment model>".into();
+        (sim.model.clone(), info)
+    })
+}
+
 /// Plans the cell's seam with its robot model in a style, compensated and not.
 pub fn plans(
     sim: &SimConfig,
     style: PlanStyle,
+) -> Result<(PlanOutcome, PlanOutcome), ExperimentError> {
+    let (robot, info) = cell_robot(sim)?;
+    plans_with(sim, style, &robot, info)
+}
+
+/// Plans the cell's seam in a style with the planner's robot model `robot` (compensated and
+/// not).
+pub fn plans_with(
+    sim: &SimConfig,
+    style: PlanStyle,
+    robot: &deflection::RobotModel,
+    info: plan::format::RobotInfo,
 ) -> Result<(PlanOutcome, PlanOutcome), ExperimentError> {
     let path = plan::PosePath {
         source: "<experiment seam>".into(),
@@ -228,15 +263,7 @@ pub fn plans(
     } else {
         path
     };
-    let (robot, mut info) = plan::load_robot(None)?;
-    let robot = if robot == sim.model {
-        robot
-    } else {
-        info.name = sim.model.name.clone();
-        info.source = "<experiment model>".into();
-        sim.model.clone()
-    };
-    let mut req = plan::PlanRequest::paper(&path, &robot, info);
+    let mut req = plan::PlanRequest::paper(&path, robot, info);
     if style == PlanStyle::Seam {
         req.program = plan::ProgramKind::Spline;
         req.param = plan::ParamKind::ArcLength;
@@ -259,7 +286,15 @@ pub fn run_experiment(
     let style = opts
         .plan_style
         .unwrap_or_else(|| PlanStyle::for_seam(&opts.sim.seam));
-    let (plan_c, plan_u) = plans(&opts.sim, style)?;
+    let (plan_c, plan_u) = match &opts.planner_robot {
+        Some((robot, info)) => plans_with(&opts.sim, style, robot, info.clone())?,
+        None => plans(&opts.sim, style)?,
+    };
+    let planner_robot = plan_c.plan.inputs.robot.clone();
+    let planner_stiffness = match &opts.planner_robot {
+        Some((robot, _)) => robot.stiffness().into(),
+        None => opts.sim.model.stiffness().into(),
+    };
     let mut sim = opts.sim.clone();
     // The robot runs the plans' program (both plans have the same).
     sim.robot_program = Some(plan_c.plan.program.clone());
@@ -297,6 +332,8 @@ pub fn run_experiment(
         uncompensated,
         truth,
         compliance_error,
+        planner_robot,
+        planner_stiffness,
     })
 }
 
@@ -374,6 +411,12 @@ impl ExperimentReport {
             "truth": self.truth.label(),
             "effects": self.truth.effects,
             "compliance_error": self.compliance_error,
+            "planner_robot": {
+                "name": self.planner_robot.name,
+                "source": self.planner_robot.source,
+                "sha256": self.planner_robot.sha256,
+                "stiffness": self.planner_stiffness,
+            },
             "compensated": run(&self.compensated),
             "uncompensated": run(&self.uncompensated),
             "reduction_rms_lateral_percent": self.reduction_rms_lateral_percent(),
