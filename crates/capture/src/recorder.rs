@@ -1,5 +1,7 @@
 //! Recording from a real-time loop: [`RecorderHandle::record`] hands a datagram to a writer
-//! thread without blocking and, in steady state, without allocating.
+//! thread without blocking and, in steady state, without allocating;
+//! [`RecorderHandle::record_blocking`] waits for a free slot instead, for a loop with no
+//! deadline (a simulated controller in fast pace) where nothing may be dropped.
 //!
 //! # Design
 //!
@@ -8,7 +10,8 @@
 //! slot (`try_recv`), copies the datagram into it and queues it (`try_send`); the writer
 //! thread writes it as a pcapng block and sends the slot back. When no slot is free (the
 //! writer is behind by `queue_capacity` datagrams, or has stopped), `record` counts the
-//! datagram as dropped and returns at once. std's bounded channel is an array-based queue
+//! datagram as dropped and returns at once; `record_blocking` waits until the writer hands a
+//! slot back (it drops only when the writer has stopped). std's bounded channel is an array-based queue
 //! (crossbeam's, merged into std in Rust 1.67): sends and receives allocate nothing. The
 //! writer does not sleep *on* the channel but polls it every `poll_interval` (default 1 ms):
 //! a sleeping receiver would have to be woken by the sender, a futex system call on the
@@ -28,7 +31,9 @@ use std::fs::File;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::mpsc::{Receiver, SyncSender, TryRecvError, TrySendError, sync_channel};
+use std::sync::mpsc::{
+    Receiver, RecvTimeoutError, SyncSender, TryRecvError, TrySendError, sync_channel,
+};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::Duration;
@@ -43,6 +48,10 @@ use crate::write::{MAX_EVENT_TEXT, MAX_UDP_PAYLOAD, PcapngHeader, PcapngWriter};
 /// How the section comment of a rotated recording's later files starts: `segment N of a
 /// rotated recording` (N = 1, 2, ...), so that a reader can tell a lone later segment.
 pub const SEGMENT_COMMENT: &str = "segment ";
+
+/// How often [`RecorderHandle::record_blocking`] checks, while it waits for a slot, whether the
+/// writer has ended.
+const BLOCKING_RECHECK: Duration = Duration::from_millis(10);
 
 /// How a [`Recorder`] queues and writes.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -187,6 +196,8 @@ struct Shared {
     events: AtomicU64,
     bytes: AtomicU64,
     failed: AtomicBool,
+    /// The writer thread has ended (stopped, failed or panicked): no slot comes back.
+    writer_done: AtomicBool,
     files: Mutex<Vec<PathBuf>>,
 }
 
@@ -244,9 +255,41 @@ impl RecorderHandle {
         if d.payload.len() > MAX_UDP_PAYLOAD || self.shared.failed.load(Ordering::Relaxed) {
             return self.drop_one();
         }
-        let Ok(mut slot) = self.free_rx.try_recv() else {
+        let Ok(slot) = self.free_rx.try_recv() else {
             return self.drop_one();
         };
+        self.queue(slot, d)
+    }
+
+    /// Queues `d` for writing, waiting for a free slot when all are in flight: for a loop
+    /// without a deadline (a simulated controller in fast pace), where a datagram must not be
+    /// dropped because the writer is behind. Not for a real-time path: it blocks as long as
+    /// the writer takes. Returns `false` (counted as dropped) only when the writer has stopped
+    /// or failed, or the payload is over [`MAX_UDP_PAYLOAD`] bytes.
+    pub fn record_blocking(&self, d: DatagramRef<'_>) -> bool {
+        if d.payload.len() > MAX_UDP_PAYLOAD {
+            return self.drop_one();
+        }
+        let slot = loop {
+            if self.shared.failed.load(Ordering::Relaxed)
+                || self.shared.writer_done.load(Ordering::Acquire)
+            {
+                // A slot handed back just before the writer ended is still usable, but the
+                // writer would never write it: drop.
+                return self.drop_one();
+            }
+            match self.free_rx.recv_timeout(BLOCKING_RECHECK) {
+                Ok(slot) => break slot,
+                Err(RecvTimeoutError::Timeout) => continue,
+                // Cannot happen: this handle holds a sender of the free channel.
+                Err(RecvTimeoutError::Disconnected) => return self.drop_one(),
+            }
+        };
+        self.queue(slot, d)
+    }
+
+    /// Fills `slot` with `d` and hands it to the writer.
+    fn queue(&self, mut slot: Slot, d: DatagramRef<'_>) -> bool {
         slot.timestamp_ns = d.timestamp_ns;
         slot.event = false;
         slot.src = d.src;
@@ -402,6 +445,15 @@ impl Recorder {
             std::thread::Builder::new()
                 .name("capture-writer".to_string())
                 .spawn(move || {
+                    // Marks the writer as ended however the thread ends (a panic included),
+                    // so that `record_blocking` does not wait for a slot that never comes.
+                    struct Done<'a>(&'a Shared);
+                    impl Drop for Done<'_> {
+                        fn drop(&mut self) {
+                            self.0.writer_done.store(true, Ordering::Release);
+                        }
+                    }
+                    let _done = Done(&shared);
                     let failure = write_loop(
                         writer, path, &mut open, &header, rotate, poll, &rx, &free_tx, &shared,
                     );

@@ -18,6 +18,7 @@ pub struct WireRecorder {
     base_unix_ns: u64,
     local: SocketAddrV4,
     not_ipv4: u64,
+    blocking: bool,
 }
 
 fn v4(addr: SocketAddr) -> Option<SocketAddrV4> {
@@ -65,7 +66,24 @@ impl WireRecorder {
             base_unix_ns: capture::unix_time_ns(),
             local,
             not_ipv4: 0,
+            blocking: false,
         })
+    }
+
+    /// With `blocking`, [`received`](Self::received) and [`sent`](Self::sent) wait for the
+    /// writer when its queue is full instead of dropping the datagram: for a loop without a
+    /// deadline (the simulated controller in fast pace), never for a real-time one. Default:
+    /// not blocking.
+    pub fn set_blocking(&mut self, blocking: bool) {
+        self.blocking = blocking;
+    }
+
+    fn record(&self, d: DatagramRef<'_>) -> bool {
+        if self.blocking {
+            self.handle.record_blocking(d)
+        } else {
+            self.handle.record(d)
+        }
     }
 
     /// This end's address in the recording.
@@ -78,13 +96,14 @@ impl WireRecorder {
         self.base_unix_ns.saturating_add(d)
     }
 
-    /// Queues a datagram received from `peer` (never blocks; false if it had to be dropped).
+    /// Queues a datagram received from `peer` (false if it had to be dropped; never blocks
+    /// unless [`set_blocking`](Self::set_blocking)).
     pub fn received(&mut self, peer: SocketAddr, payload: &[u8], t: Instant) -> bool {
         let Some(peer) = v4(peer) else {
             self.not_ipv4 += 1;
             return false;
         };
-        self.handle.record(DatagramRef {
+        self.record(DatagramRef {
             timestamp_ns: self.at(t),
             src: peer,
             dst: self.local,
@@ -98,7 +117,7 @@ impl WireRecorder {
             self.not_ipv4 += 1;
             return false;
         };
-        self.handle.record(DatagramRef {
+        self.record(DatagramRef {
             timestamp_ns: self.at(t),
             src: self.local,
             dst: peer,

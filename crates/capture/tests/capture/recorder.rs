@@ -1,4 +1,5 @@
-//! The recorder: a blocked or slow writer makes `record` drop and count instead of waiting;
+//! The recorder: a blocked or slow writer makes `record` drop and count instead of waiting,
+//! and `record_blocking` wait instead of dropping;
 //! rotation gives files that each parse; writer errors and panics reach `finish` and leave
 //! valid files; a writer killed mid-block leaves a valid prefix.
 
@@ -178,6 +179,77 @@ fn slow_writer_file_holds_exactly_the_accepted_datagrams_in_order() {
     let cap = read_capture(&out.bytes()).unwrap();
     let want: Vec<Datagram> = accepted.into_iter().cloned().collect();
     assert_eq!(cap.datagrams, want);
+}
+
+#[test]
+fn record_blocking_waits_for_a_blocked_writer_and_drops_nothing() {
+    // The same blocked writer as above: `record_blocking` waits at the 9th datagram instead of
+    // dropping, and goes on once the writer moves.
+    let (handle, recorder, out, gate) = spawn(Fault::Gate(1), 8);
+    let ds: Vec<Datagram> = (0..100).map(|i| datagram(i, 300)).collect();
+    let producer = {
+        let ds = ds.clone();
+        std::thread::spawn(move || {
+            let accepted = ds
+                .iter()
+                .filter(|d| handle.record_blocking(d.as_ref()))
+                .count();
+            (accepted, handle)
+        })
+    };
+    wait_until("8 datagrams in flight", || recorder.stats().queued == 8);
+    // It waits: nothing more is queued and nothing is dropped while the writer is blocked.
+    std::thread::sleep(Duration::from_millis(50));
+    let s = recorder.stats();
+    assert_eq!((s.queued, s.dropped, s.written), (8, 0, 0), "{s:?}");
+    assert!(!producer.is_finished());
+
+    gate.open();
+    let (accepted, handle) = producer.join().unwrap();
+    assert_eq!(accepted, 100);
+    let summary = recorder.finish().unwrap();
+    assert_eq!(summary.datagrams_written, 100);
+    assert_eq!(summary.dropped, 0);
+    assert_eq!(read_capture(&out.bytes()).unwrap().datagrams, ds);
+    // After finish the writer is gone: `record_blocking` drops instead of waiting forever.
+    assert!(!handle.record_blocking(datagram(100, 10).as_ref()));
+    assert_eq!(handle.stats().dropped, 1);
+}
+
+#[test]
+fn record_blocking_behind_a_slow_writer_keeps_every_datagram_in_order() {
+    // The sink that made `record` drop above (2 ms a write, 4 slots): nothing is lost.
+    let (handle, recorder, out, _gate) = spawn(Fault::Slow(Duration::from_millis(2)), 4);
+    let ds: Vec<Datagram> = (0..150).map(|i| datagram(i, 64)).collect();
+    assert!(ds.iter().all(|d| handle.record_blocking(d.as_ref())));
+    let summary = recorder.finish().unwrap();
+    assert_eq!((summary.datagrams_written, summary.dropped), (150, 0));
+    assert_eq!(read_capture(&out.bytes()).unwrap().datagrams, ds);
+}
+
+#[test]
+fn record_blocking_returns_when_the_writer_fails() {
+    // write 0: header; 1: datagram 0; 2 panics. With the writer dead no slot comes back:
+    // `record_blocking` must return (false) rather than wait forever.
+    let (handle, recorder, _out, _gate) = spawn(Fault::Panic(2), 2);
+    let producer = std::thread::spawn(move || {
+        let accepted = (0..20)
+            .filter(|&i| handle.record_blocking(datagram(i, 100).as_ref()))
+            .count();
+        (accepted, handle.stats())
+    });
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while !producer.is_finished() {
+        assert!(
+            Instant::now() < deadline,
+            "record_blocking hung on a dead writer"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let (accepted, stats) = producer.join().unwrap();
+    assert!(accepted < 20, "{stats:?}");
+    assert_eq!(stats.dropped, 20 - accepted as u64);
+    assert!(recorder.finish().is_err());
 }
 
 #[test]
