@@ -200,6 +200,22 @@ pub struct Mismatch {
     pub produced: String,
 }
 
+impl std::fmt::Display for Mismatch {
+    /// `mismatch at telegram I (IPOC N): WHAT`, then the recorded and produced replies, one
+    /// line each.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "mismatch at telegram {} (IPOC {}): {}\n  recorded: {}\n  produced: {}",
+            self.index,
+            self.ipoc.map_or("?".into(), |i| i.to_string()),
+            self.what,
+            self.recorded,
+            self.produced
+        )
+    }
+}
+
 /// Percentiles of a set of durations, µs.
 #[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
 pub struct Percentiles {
@@ -274,51 +290,82 @@ pub struct ReplayReport {
 /// How many mismatches are kept in the report.
 pub const MISMATCHES_SHOWN: usize = 5;
 
-fn compare(
-    layout: &rsi_proto::protocol::Layout,
-    recorded: &[u8],
-    produced: &[u8],
-    rv: &mut Values,
-    pv: &mut Values,
+/// Compares replies (`<Sen>` telegrams of one Ethernet config's RECEIVE layout) with the
+/// recorded ones, value by value within a tolerance: what an in-process replay and a replay
+/// against a running server (`fsw-rsi replay --to`) check.
+#[derive(Debug)]
+pub struct ReplyComparer<'a> {
+    layout: &'a rsi_proto::protocol::Layout,
+    recorded: Values,
+    produced: Values,
     tolerance: f64,
-) -> Option<String> {
-    let r = match layout.parse(recorded, Root::Sen, rv) {
-        Ok(t) => (t.ipoc, t.type_name.map(str::to_string)),
-        Err(e) => return Some(format!("the recorded reply does not parse: {e}")),
-    };
-    let p = match layout.parse(produced, Root::Sen, pv) {
-        Ok(t) => (t.ipoc, t.type_name.map(str::to_string)),
-        Err(e) => return Some(format!("the produced reply does not parse: {e}")),
-    };
-    if r.0 != p.0 {
-        return Some(format!("IPOC {} recorded, {} produced", r.0, p.0));
-    }
-    if r.1 != p.1 {
-        return Some(format!("Type {:?} recorded, {:?} produced", r.1, p.1));
-    }
-    let mut diffs = Vec::new();
-    for slot in layout.slot_ids() {
-        let name = layout.slot_def(slot).map_or("?", |d| d.tag.as_str());
-        match (rv.is_present(slot), pv.is_present(slot)) {
-            (false, false) => {}
-            (true, false) => diffs.push(format!("{name} missing now")),
-            (false, true) => diffs.push(format!("{name} not recorded")),
-            (true, true) => match (rv.get(slot), pv.get(slot)) {
-                (Some(a), Some(b)) if (a - b).abs() > tolerance => {
-                    diffs.push(format!("{name} {a} recorded, {b} produced"))
-                }
-                _ => {
-                    if let (Some(a), Some(b)) =
-                        (rv.str_value(slot, recorded), pv.str_value(slot, produced))
-                        && a != b
-                    {
-                        diffs.push(format!("{name} {a:?} recorded, {b:?} produced"));
-                    }
-                }
-            },
+}
+
+impl<'a> ReplyComparer<'a> {
+    /// For replies of `layout` (the config's `receive_layout()`), values within `tolerance`
+    /// (mm or degrees) equal.
+    pub fn new(layout: &'a rsi_proto::protocol::Layout, tolerance: f64) -> Self {
+        Self {
+            layout,
+            recorded: layout.new_values(),
+            produced: layout.new_values(),
+            tolerance,
         }
     }
-    (!diffs.is_empty()).then(|| diffs.join("; "))
+
+    /// What differs between a recorded reply and one produced now (IPOC, Type, an element
+    /// missing on either side, a value beyond the tolerance, a string), or `None`.
+    pub fn compare(&mut self, recorded: &[u8], produced: &[u8]) -> Option<String> {
+        let (layout, rv, pv, tolerance) = (
+            self.layout,
+            &mut self.recorded,
+            &mut self.produced,
+            self.tolerance,
+        );
+        let r = match layout.parse(recorded, Root::Sen, rv) {
+            Ok(t) => (t.ipoc, t.type_name.map(str::to_string)),
+            Err(e) => return Some(format!("the recorded reply does not parse: {e}")),
+        };
+        let p = match layout.parse(produced, Root::Sen, pv) {
+            Ok(t) => (t.ipoc, t.type_name.map(str::to_string)),
+            Err(e) => return Some(format!("the produced reply does not parse: {e}")),
+        };
+        if r.0 != p.0 {
+            return Some(format!("IPOC {} recorded, {} produced", r.0, p.0));
+        }
+        if r.1 != p.1 {
+            let name =
+                |t: &Option<String>| t.as_deref().map_or("none".into(), |t| format!("\"{t}\""));
+            return Some(format!(
+                "Type {} recorded, {} produced",
+                name(&r.1),
+                name(&p.1)
+            ));
+        }
+        let mut diffs = Vec::new();
+        for slot in layout.slot_ids() {
+            let name = layout.slot_def(slot).map_or("?", |d| d.tag.as_str());
+            match (rv.is_present(slot), pv.is_present(slot)) {
+                (false, false) => {}
+                (true, false) => diffs.push(format!("{name} missing now")),
+                (false, true) => diffs.push(format!("{name} not recorded")),
+                (true, true) => match (rv.get(slot), pv.get(slot)) {
+                    (Some(a), Some(b)) if (a - b).abs() > tolerance => {
+                        diffs.push(format!("{name} {a} recorded, {b} produced"))
+                    }
+                    _ => {
+                        if let (Some(a), Some(b)) =
+                            (rv.str_value(slot, recorded), pv.str_value(slot, produced))
+                            && a != b
+                        {
+                            diffs.push(format!("{name} \"{a}\" recorded, \"{b}\" produced"));
+                        }
+                    }
+                },
+            }
+        }
+        (!diffs.is_empty()).then(|| diffs.join("; "))
+    }
 }
 
 /// Replays a session in process: every telegram through `core` with its recorded time and
@@ -331,9 +378,7 @@ pub fn replay_in_process(
     tolerance: f64,
 ) -> ReplayReport {
     let ethernet: EthernetConfig = core.ethernet().clone();
-    let layout = ethernet.receive_layout();
-    let mut rv = layout.new_values();
-    let mut pv = layout.new_values();
+    let mut comparer = ReplyComparer::new(ethernet.receive_layout(), tolerance);
     let mut out = Vec::with_capacity(4096);
     let mut report = ReplayReport {
         telegrams: session.exchanges.len(),
@@ -371,8 +416,7 @@ pub fn replay_in_process(
         match (ex.reply, produced) {
             (Some(rec), true) => {
                 report.compared += 1;
-                if let Some(what) = compare(layout, &rec.payload, &out, &mut rv, &mut pv, tolerance)
-                {
+                if let Some(what) = comparer.compare(&rec.payload, &out) {
                     report.mismatches += 1;
                     if report.first_mismatches.len() < MISMATCHES_SHOWN {
                         report.first_mismatches.push(Mismatch {
@@ -423,15 +467,7 @@ impl std::fmt::Display for ReplayReport {
             write!(f, "\nwarning: {t}")?;
         }
         for m in &self.first_mismatches {
-            write!(
-                f,
-                "\nmismatch at telegram {} (IPOC {}): {}\n  recorded: {}\n  produced: {}",
-                m.index,
-                m.ipoc.map_or("?".into(), |i| i.to_string()),
-                m.what,
-                m.recorded,
-                m.produced
-            )?;
+            write!(f, "\n{m}")?;
         }
         Ok(())
     }

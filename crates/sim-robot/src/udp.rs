@@ -36,6 +36,45 @@ pub enum NetError {
     Sim(#[from] SimError),
 }
 
+/// Waits until `deadline` for the datagram `take(from, bytes)` accepts (every datagram that
+/// arrives is offered, whoever sent it), and returns its length in `buf`; `None` when none came
+/// in time. An ICMP "port unreachable" (nobody listens at the address sent to) is a missing
+/// reply: the wait goes on to the deadline, as for silence.
+pub fn receive_until(
+    socket: &UdpSocket,
+    deadline: Instant,
+    buf: &mut [u8],
+    mut take: impl FnMut(SocketAddr, &[u8]) -> bool,
+) -> std::io::Result<Option<usize>> {
+    loop {
+        let now = Instant::now();
+        if now >= deadline {
+            return Ok(None);
+        }
+        socket.set_read_timeout(Some(deadline - now))?;
+        match socket.recv_from(buf) {
+            Ok((n, from)) => {
+                if take(from, &buf[..n]) {
+                    return Ok(Some(n));
+                }
+            }
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) =>
+            {
+                return Ok(None);
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => {
+                std::thread::sleep(deadline.saturating_duration_since(Instant::now()));
+                return Ok(None);
+            }
+            Err(e) => return Err(e),
+        }
+    }
+}
+
 /// Runs the simulation against a server until the program ends or the controller breaks off.
 /// `on_datagram(sent, local_addr, bytes, time)` sees every telegram sent and every reply
 /// received (for recording); it must not block.
@@ -90,40 +129,18 @@ pub fn run_udp(
         on_datagram(true, local, &out, sent_at);
         socket.send_to(&out, server)?;
         let deadline = sent_at + reply_timeout.unwrap_or(cycle);
-        let mut reply_len = None;
-        loop {
-            let now = Instant::now();
-            if now >= deadline {
-                break;
+        let reply_len = receive_until(&socket, deadline, &mut buf, |from, bytes| {
+            if from != server {
+                counters.foreign += 1;
+                return false;
             }
-            socket.set_read_timeout(Some(deadline - now))?;
-            match socket.recv_from(&mut buf) {
-                Ok((n, from)) if from == server => {
-                    on_datagram(false, local, &buf[..n], Instant::now());
-                    if sim.is_stale_reply(&buf[..n]) {
-                        counters.stale_replies += 1;
-                        continue;
-                    }
-                    reply_len = Some(n);
-                    break;
-                }
-                Ok(_) => counters.foreign += 1,
-                Err(e)
-                    if matches!(
-                        e.kind(),
-                        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-                    ) =>
-                {
-                    break;
-                }
-                // ICMP port unreachable: nobody listens (yet); the reply is missing.
-                Err(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => {
-                    std::thread::sleep(deadline.saturating_duration_since(Instant::now()));
-                    break;
-                }
-                Err(e) => return Err(e.into()),
+            on_datagram(false, local, bytes, Instant::now());
+            if sim.is_stale_reply(bytes) {
+                counters.stale_replies += 1;
+                return false;
             }
-        }
+            true
+        })?;
         sim.apply_reply(reply_len.map(|n| &buf[..n]))?;
         k += 1;
         if k.is_multiple_of(500) {
