@@ -222,6 +222,13 @@ pub enum PlanError {
         /// The fit error.
         error: FitError,
     },
+    /// A fit's largest error is above the tolerance (a fixed order too low, or a segment too
+    /// short to be split): the plan would put the tool off its poses.
+    #[error("the fit misses the tolerance: {}", misses.iter().map(ToString::to_string).collect::<Vec<_>>().join("; "))]
+    ToleranceMissed {
+        /// Every axis (and segment) above the tolerance.
+        misses: Vec<ToleranceMiss>,
+    },
     /// A segment's fit failed.
     #[error("axis {axis}, segment s = {start:.3} .. {end:.3} mm: {error}")]
     SegmentFit {
@@ -259,6 +266,84 @@ pub struct PlanOutcome {
     pub fitted: BTreeMap<Axis, Vec<f64>>,
     /// Notes for the user (e.g. a fixed order that misses the tolerance).
     pub warnings: Vec<String>,
+}
+
+/// A fitted curve whose largest error at the CAD poses is above the plan's tolerance.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ToleranceMiss {
+    /// The axis.
+    pub axis: Axis,
+    /// The segment, by arc length along the program path (mm), in a plan by arc length.
+    pub segment: Option<(f64, f64)>,
+    /// The curve's order.
+    pub order: usize,
+    /// Its largest error, mm or degrees (the axis's unit).
+    pub max_error: f64,
+    /// The tolerance, same unit.
+    pub tolerance: f64,
+}
+
+impl std::fmt::Display for ToleranceMiss {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let unit = self.axis.unit();
+        write!(f, "axis {}", self.axis)?;
+        if let Some((a, b)) = self.segment {
+            write!(f, " on s = {a:.3} .. {b:.3} mm")?;
+        }
+        write!(
+            f,
+            ": order {} leaves a max error of {:.4} {unit}, above the tolerance {} {unit}",
+            self.order, self.max_error, self.tolerance
+        )
+    }
+}
+
+impl PlanOutcome {
+    /// The fitted curves (a whole axis, or a segment of one) whose largest error at the CAD
+    /// poses is above the plan's tolerance: a fixed order too low for the path, or a segment
+    /// of two poses that could not be split. Empty when the plan meets its tolerance.
+    pub fn tolerance_misses(&self) -> Vec<ToleranceMiss> {
+        let tolerance = self.plan.inputs.tolerance;
+        let mut misses = Vec::new();
+        for (&axis, a) in &self.plan.axes {
+            if a.segments.is_empty() {
+                if a.max_error > tolerance {
+                    misses.push(ToleranceMiss {
+                        axis,
+                        segment: None,
+                        order: a.order,
+                        max_error: a.max_error,
+                        tolerance,
+                    });
+                }
+            } else {
+                misses.extend(
+                    a.segments
+                        .iter()
+                        .filter(|g| g.max_error > tolerance)
+                        .map(|g| ToleranceMiss {
+                            axis,
+                            segment: Some((g.start, g.end)),
+                            order: g.order,
+                            max_error: g.max_error,
+                            tolerance,
+                        }),
+                );
+            }
+        }
+        misses
+    }
+
+    /// An error ([`PlanError::ToleranceMissed`]) when a fit misses the tolerance (see
+    /// [`tolerance_misses`](Self::tolerance_misses)).
+    pub fn check_tolerance(&self) -> Result<(), PlanError> {
+        let misses = self.tolerance_misses();
+        if misses.is_empty() {
+            Ok(())
+        } else {
+            Err(PlanError::ToleranceMissed { misses })
+        }
+    }
 }
 
 /// The paper's plan on the embedded path and model (compensated y, z, B; tolerance 0.01; order
