@@ -479,3 +479,123 @@ fn deflect_in_the_seam_frame_gives_the_paper_figures_on_the_paper_seam() {
     ]));
     assert!((literal[0][13] - seam[0][13]).abs() > 0.5);
 }
+
+/// A fixed order whose fit misses the tolerance is an error, and nothing is written, unless
+/// --allow-tolerance-miss (issue 11, item 13: `--order 0` wrote a plan 25 mm off its poses
+/// and exited 0).
+#[test]
+fn a_fixed_order_that_misses_the_tolerance_is_an_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("plan.json");
+    let o = run(&["plan", "--order", "0", "-o", out.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("misses the tolerance")
+            && err.contains("axis z: order 0")
+            && err.contains("--allow-tolerance-miss"),
+        "{err}"
+    );
+    assert!(!out.exists(), "a plan was written");
+    // On the arc-length plan of a seam file too (one segment per axis at order 1).
+    let o = run(&["plan", "--poses", &seam_file("circle.csv"), "--order", "1"]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("on s = 0.000 .."));
+    // Allowed: written, with the miss as a warning; the plan records it.
+    let o = run(&[
+        "plan",
+        "--order",
+        "0",
+        "--allow-tolerance-miss",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("above the tolerance"));
+    let plan: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert!(plan["axes"]["z"]["max_error"].as_f64().unwrap() > 20.0);
+    // The paper's order 5 meets the tolerance: no error.
+    assert!(run(&["plan", "--order", "5"]).status.success());
+}
+
+/// Negative numbers reach the value checks (a clear error, status 1) instead of clap's
+/// "unexpected argument" (status 2).
+#[test]
+fn negative_numbers_reach_the_value_checks() {
+    for (args, message) in [
+        (
+            &["plan", "--tolerance", "-1"][..],
+            "--tolerance: must be a finite number > 0, got -1",
+        ),
+        (&["plan", "--speed", "-3"][..], "--speed"),
+        (
+            &["replay", "x.pcapng", "--tolerance", "-1"][..],
+            "--tolerance must be a finite number >= 0",
+        ),
+        (
+            &[
+                "proxy",
+                "--listen",
+                "127.0.0.1:0",
+                "--to",
+                "127.0.0.1:9",
+                "--dup",
+                "-1",
+            ][..],
+            "--dup must be a percentage",
+        ),
+        (
+            &["sim", "--server", "127.0.0.1:9", "--speed", "-1"][..],
+            "--speed must be a positive number",
+        ),
+    ] {
+        let o = run(args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {err}");
+        assert!(err.contains(message), "{args:?}: {err}");
+    }
+}
+
+/// One spelling for outputs (`-o/--out`, the old `--output` an alias) and the defaults in
+/// every `--help` (issue 11, item 15).
+#[test]
+fn outputs_are_spelled_out_and_help_shows_the_defaults() {
+    let dir = tempfile::tempdir().unwrap();
+    for spelling in ["-o", "--out", "--output"] {
+        let out = dir.path().join(format!("deflect{spelling}.csv"));
+        let o = run(&["deflect", spelling, out.to_str().unwrap()]);
+        assert!(
+            o.status.success(),
+            "{spelling}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        assert!(out.exists(), "{spelling}");
+        let plan = dir.path().join(format!("plan{spelling}.json"));
+        let o = run(&["plan", spelling, plan.to_str().unwrap()]);
+        assert!(
+            o.status.success(),
+            "{spelling}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        assert!(plan.exists(), "{spelling}");
+    }
+    let help = |cmd: &str| {
+        let o = run(&[cmd, "--help"]);
+        assert!(o.status.success());
+        String::from_utf8_lossy(&o.stdout).into_owned()
+    };
+    let plan = help("plan");
+    assert!(plan.contains("-o, --out <PLAN.json>"), "{plan}");
+    assert!(plan.contains("[default: 20]"), "--max-order: {plan}");
+    let serve = help("serve");
+    assert!(serve.contains("default: 0.0.0.0:49152"), "{serve}");
+    assert!(serve.contains("default: any"), "{serve}");
+    let proxy = help("proxy");
+    assert_eq!(proxy.matches("[default: no stalls]").count(), 2, "{proxy}");
+    let experiment = help("experiment");
+    assert!(experiment.contains("-o, --out <DIR>"), "{experiment}");
+    let sim = help("sim");
+    assert!(sim.contains("-o, --out <RUN.csv>"), "{sim}");
+    assert!(sim.contains("[default: the embedded one"), "{sim}");
+}

@@ -1,8 +1,8 @@
 //! Options shared by several commands.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
-use anyhow::bail;
+use anyhow::{Context, bail};
 use clap::{Args, ValueEnum};
 use deflection::{
     Configuration, Elbow, ProcessWrench, RobotModel, Shoulder, Wrench, WrenchFrame, Wrist,
@@ -152,4 +152,209 @@ pub fn check_distinct(
         }
     }
     Ok(())
+}
+
+/// `v` with `decimals` decimals, never `-0.000` (a value that rounds to zero prints as zero).
+pub fn fixed(v: f64, decimals: usize) -> String {
+    let s = format!("{v:.decimals$}");
+    match s.strip_prefix('-') {
+        Some(rest) if rest.bytes().all(|b| b == b'0' || b == b'.') => rest.to_string(),
+        _ => s,
+    }
+}
+
+/// Creates and removes a file in `dir`: whether an output can be written there.
+fn probe_writable(dir: &Path, option: &str, what: &Path) -> anyhow::Result<()> {
+    let probe = dir.join(format!(".fsw-rsi-write-check-{}", std::process::id()));
+    std::fs::File::create_new(&probe).with_context(|| {
+        format!(
+            "{option} {}: cannot write in {}",
+            what.display(),
+            dir.display()
+        )
+    })?;
+    let _ = std::fs::remove_file(&probe);
+    Ok(())
+}
+
+/// Checks, before any work, that `path` can be written as a file: not a directory, its
+/// directory there and writable. `option` names the option in the message (`--out`).
+pub fn check_output_file(path: &Path, option: &str) -> anyhow::Result<()> {
+    if path.is_dir() {
+        bail!(
+            "{option} {}: is a directory; expected a file name",
+            path.display()
+        );
+    }
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    if !dir.is_dir() {
+        bail!(
+            "{option} {}: the directory {} does not exist",
+            path.display(),
+            dir.display()
+        );
+    }
+    probe_writable(dir, option, path)
+}
+
+/// Creates `dir` (and its parents) if needed and checks, before any work, that the files
+/// `names` can be written in it: `dir` is not a file, it is writable, and none of `names` is a
+/// directory.
+pub fn prepare_output_dir(dir: &Path, option: &str, names: &[&str]) -> anyhow::Result<()> {
+    if dir.exists() && !dir.is_dir() {
+        bail!(
+            "{option} {}: exists and is not a directory; expected a directory for the outputs",
+            dir.display()
+        );
+    }
+    std::fs::create_dir_all(dir)
+        .with_context(|| format!("{option} {}: cannot create the directory", dir.display()))?;
+    probe_writable(dir, option, dir)?;
+    for name in names {
+        let p = dir.join(name);
+        if p.is_dir() {
+            bail!(
+                "{option} {}: {} is a directory; it would be written as a file",
+                dir.display(),
+                p.display()
+            );
+        }
+    }
+    Ok(())
+}
+
+/// A progress line on stderr: rewritten in place on a terminal (at most every 0.2 s), else a
+/// line at every quarter and at least every 10 s.
+pub struct Progress {
+    label: &'static str,
+    unit: &'static str,
+    interactive: bool,
+    last_quarter: u64,
+    last_line: std::time::Instant,
+    shown: bool,
+}
+
+impl Progress {
+    /// `label: UNIT k/n (p %)`, e.g. `sim: cycle 3500/12861 (27 %)`.
+    pub fn new(label: &'static str, unit: &'static str) -> Self {
+        Self {
+            label,
+            unit,
+            interactive: std::io::IsTerminal::is_terminal(&std::io::stderr()),
+            last_quarter: 0,
+            last_line: std::time::Instant::now(),
+            shown: false,
+        }
+    }
+
+    /// Step `k` of `n`, with `detail` after the count (may be empty).
+    pub fn update(&mut self, k: u64, n: u64, detail: std::fmt::Arguments<'_>) {
+        let pct = (100 * k / n.max(1)).min(100);
+        let since = self.last_line.elapsed();
+        let quarter = pct / 25;
+        let due = if self.interactive {
+            since >= std::time::Duration::from_millis(200) || k == n
+        } else {
+            quarter > self.last_quarter || since >= std::time::Duration::from_secs(10)
+        };
+        if !due {
+            return;
+        }
+        self.last_quarter = self.last_quarter.max(quarter);
+        self.last_line = std::time::Instant::now();
+        self.shown = true;
+        let sep = if detail.as_str() == Some("") {
+            ""
+        } else {
+            ", "
+        };
+        if self.interactive {
+            eprint!(
+                "\r{}: {} {k}/{n} ({pct} %){sep}{detail}   ",
+                self.label, self.unit
+            );
+        } else {
+            eprintln!(
+                "{}: {} {k}/{n} ({pct} %){sep}{detail}",
+                self.label, self.unit
+            );
+        }
+    }
+
+    /// Ends the line on a terminal.
+    pub fn finish(&self) {
+        if self.interactive && self.shown {
+            eprintln!();
+        }
+    }
+}
+
+/// A recording that dropped or did not write datagrams is an error unless `allowed`
+/// (`--allow-record-drops`): a real-time loop never waits for its recorder, so the file may
+/// lack some of what crossed the wire.
+pub fn check_recording(r: &capture::RecordSummary, allowed: bool) -> anyhow::Result<()> {
+    if allowed || (r.dropped == 0 && r.unwritten == 0) {
+        return Ok(());
+    }
+    bail!(
+        "the recording {} is incomplete: {} datagrams dropped and {} unwritten (the writer fell behind); --allow-record-drops accepts that",
+        r.files
+            .first()
+            .map_or_else(|| "?".into(), |f| f.display().to_string()),
+        r.dropped,
+        r.unwritten
+    )
+}
+
+/// `HOST:PORT` (an IP address or a name such as `localhost`; IPv4 preferred when a name has
+/// both).
+pub fn parse_socket_addr(s: &str) -> Result<std::net::SocketAddr, String> {
+    if let Ok(a) = s.parse() {
+        return Ok(a);
+    }
+    use std::net::ToSocketAddrs;
+    let expected = "expected HOST:PORT, e.g. 127.0.0.1:49152";
+    let addrs: Vec<std::net::SocketAddr> = s
+        .to_socket_addrs()
+        .map_err(|e| format!("`{s}`: {expected} ({e})"))?
+        .collect();
+    addrs
+        .iter()
+        .find(|a| a.is_ipv4())
+        .or(addrs.first())
+        .copied()
+        .ok_or_else(|| format!("`{s}`: {expected} (the name has no address)"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fixed_never_prints_a_negative_zero() {
+        assert_eq!(fixed(-0.0, 3), "0.000");
+        assert_eq!(fixed(-0.0004, 3), "0.000");
+        assert_eq!(fixed(-0.0005001, 3), "-0.001");
+        assert_eq!(fixed(-2.5, 1), "-2.5");
+        assert_eq!(fixed(0.229, 3), "0.229");
+        assert_eq!(fixed(-0.0, 0), "0");
+    }
+
+    #[test]
+    fn socket_addresses_by_ip_or_name() {
+        assert_eq!(
+            parse_socket_addr("127.0.0.1:49152").unwrap(),
+            "127.0.0.1:49152".parse().unwrap()
+        );
+        assert_eq!(
+            parse_socket_addr("localhost:7").unwrap().port(),
+            7,
+            "a name resolves"
+        );
+        let e = parse_socket_addr("127.0.0.1").unwrap_err();
+        assert!(e.contains("HOST:PORT"), "{e}");
+    }
 }

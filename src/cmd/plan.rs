@@ -22,7 +22,12 @@ pub struct DeflectArgs {
     pub robot: RobotArgs,
     /// Output CSV (x..c, a1..a6 in degrees, dx..dc = the COMPENSATION in mm and degrees);
     /// default: standard output.
-    #[arg(short = 'o', long = "output", value_name = "OUT.csv")]
+    #[arg(
+        short = 'o',
+        long = "out",
+        visible_alias = "output",
+        value_name = "OUT.csv"
+    )]
     pub output: Option<PathBuf>,
 }
 
@@ -104,14 +109,26 @@ pub struct PlanArgs {
     #[arg(long, value_name = "AXES|none", value_parser = parse_compensate)]
     pub compensate: Option<AxisList>,
     /// Largest fit error at the CAD poses (mm for lengths, degrees for angles).
-    #[arg(long, default_value_t = DEFAULT_TOLERANCE)]
+    #[arg(
+        long,
+        value_name = "MM|DEG",
+        default_value_t = DEFAULT_TOLERANCE,
+        allow_negative_numbers = true
+    )]
     pub tolerance: f64,
-    /// Fixed Bézier order for every axis (the paper uses 5).
-    #[arg(long, conflicts_with = "max_order")]
+    /// Fixed Bézier order for every axis (the paper uses 5); a fit that then misses the
+    /// tolerance is an error unless --allow-tolerance-miss. Default: the lowest order that
+    /// meets it.
+    #[arg(long, value_name = "N", conflicts_with = "max_order")]
     pub order: Option<usize>,
     /// Highest order tried when the order is chosen automatically.
+    #[arg(long, value_name = "N", default_value_t = DEFAULT_MAX_ORDER)]
+    pub max_order: usize,
+    /// Write the plan even when a fit misses the tolerance (a fixed --order too low, or a
+    /// segment too short to split); the misses are then warnings. (`--force` is the process
+    /// force here.)
     #[arg(long)]
-    pub max_order: Option<usize>,
+    pub allow_tolerance_miss: bool,
     /// The robot program's path; default: spline for a seam given with --poses, lin for the
     /// paper's embedded path (its figures).
     #[arg(long, value_enum)]
@@ -124,10 +141,20 @@ pub struct PlanArgs {
     #[arg(long, value_name = "OUT.src")]
     pub krl: Option<PathBuf>,
     /// Travel speed along the seam for the KRL program's $VEL.CP, mm/min.
-    #[arg(long, value_name = "MM_PER_MIN", default_value_t = 300.0)]
+    #[arg(
+        long,
+        value_name = "MM_PER_MIN",
+        default_value_t = 300.0,
+        allow_negative_numbers = true
+    )]
     pub speed: f64,
     /// Plan file to write (JSON); default: only print the summary.
-    #[arg(short = 'o', long = "output", value_name = "PLAN.json")]
+    #[arg(
+        short = 'o',
+        long = "out",
+        visible_alias = "output",
+        value_name = "PLAN.json"
+    )]
     pub output: Option<PathBuf>,
     /// Print the plan JSON to standard output instead of the summary.
     #[arg(long)]
@@ -170,12 +197,19 @@ pub fn plan(args: PlanArgs) -> anyhow::Result<()> {
         tolerance: args.tolerance,
         order: match args.order {
             Some(n) => OrderChoice::Fixed(n),
-            None => OrderChoice::Max(args.max_order.unwrap_or(DEFAULT_MAX_ORDER)),
+            None => OrderChoice::Max(args.max_order),
         },
         program,
         param,
     };
     let outcome = plan::build_plan(&req)?;
+    if !args.allow_tolerance_miss
+        && let Err(e) = outcome.check_tolerance()
+    {
+        anyhow::bail!(
+            "{e}; raise --order, or leave the order free (no --order), or pass --allow-tolerance-miss to write the plan anyway"
+        );
+    }
     for w in &outcome.warnings {
         tracing::warn!("{w}");
     }
@@ -186,7 +220,7 @@ pub fn plan(args: PlanArgs) -> anyhow::Result<()> {
     if let Some(krl) = &args.krl {
         check_distinct(krl, &inputs)?;
         if args.output.as_deref() == Some(krl.as_path()) {
-            anyhow::bail!("--krl and -o name the same file {}", krl.display());
+            anyhow::bail!("--krl and --out name the same file {}", krl.display());
         }
     }
     if let Some(out) = &args.output {

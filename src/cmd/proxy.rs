@@ -10,31 +10,54 @@ use anyhow::Context;
 use clap::Args;
 use faults::{FaultConfig, Proxy, StallConfig};
 
+use super::common::{fixed, parse_socket_addr};
+
 /// Forward RSI datagrams between a controller and a server, injecting network faults.
 #[derive(Args, Debug)]
 pub struct ProxyArgs {
     /// Address the controller sends to, e.g. 127.0.0.1:49153 (port 0 picks a free one).
-    #[arg(long, value_name = "ADDR")]
+    #[arg(long, value_name = "HOST:PORT", value_parser = parse_socket_addr)]
     pub listen: SocketAddr,
     /// The RSI server to forward to, e.g. 127.0.0.1:49152.
-    #[arg(long, value_name = "ADDR")]
+    #[arg(long, value_name = "HOST:PORT", value_parser = parse_socket_addr)]
     pub to: SocketAddr,
     /// Datagrams from the controller to the server dropped, percent.
-    #[arg(long, value_name = "PERCENT", default_value_t = 0.0)]
+    #[arg(
+        long,
+        value_name = "PERCENT",
+        default_value_t = 0.0,
+        allow_negative_numbers = true
+    )]
     pub loss_to_server: f64,
     /// Datagrams from the server to the controller dropped, percent.
-    #[arg(long, value_name = "PERCENT", default_value_t = 0.0)]
+    #[arg(
+        long,
+        value_name = "PERCENT",
+        default_value_t = 0.0,
+        allow_negative_numbers = true
+    )]
     pub loss_to_client: f64,
     /// Datagrams forwarded twice, percent (both directions).
-    #[arg(long, value_name = "PERCENT", default_value_t = 0.0)]
+    #[arg(
+        long,
+        value_name = "PERCENT",
+        default_value_t = 0.0,
+        allow_negative_numbers = true
+    )]
     pub dup: f64,
     /// Datagrams held back and forwarded after the next one, percent (both directions).
-    #[arg(long, value_name = "PERCENT", default_value_t = 0.0)]
+    #[arg(
+        long,
+        value_name = "PERCENT",
+        default_value_t = 0.0,
+        allow_negative_numbers = true
+    )]
     pub reorder: f64,
-    /// Length of each stall of both directions, ms (with --stall-every).
+    /// Length of each stall of both directions, ms (with --stall-every) [default: no stalls].
     #[arg(long, value_name = "MS", requires = "stall_every")]
     pub stall_ms: Option<u64>,
-    /// A stall starts at every N-th datagram from the controller (with --stall-ms).
+    /// A stall starts at every N-th datagram from the controller (with --stall-ms)
+    /// [default: no stalls].
     #[arg(long, value_name = "N", requires = "stall_ms")]
     pub stall_every: Option<u64>,
     /// Seed of the fault generator: the same seed gives the same faults.
@@ -51,6 +74,32 @@ fn fraction(name: &str, percent: f64) -> anyhow::Result<f64> {
         "--{name} must be a percentage from 0 to 100, got {percent}"
     );
     Ok(percent / 100.0)
+}
+
+/// The faults in words, e.g. `loss to server 5 %, loss to client 0 %, ... no stalls, seed 1`.
+fn describe(c: &FaultConfig) -> String {
+    // Up to two decimals, without trailing zeros: 5 %, 0.25 %.
+    let pct = |p: f64| {
+        let s = fixed(p * 100.0, 2);
+        format!("{} %", s.trim_end_matches('0').trim_end_matches('.'))
+    };
+    let stall = match &c.stall {
+        Some(s) => format!(
+            "a {} ms stall every {} datagrams",
+            s.duration.as_millis(),
+            s.every
+        ),
+        None => "no stalls".into(),
+    };
+    format!(
+        "loss to server {}, loss to client {}, duplicated {}, reordered {} (held at most {} ms), {stall}, seed {}",
+        pct(c.loss_to_server),
+        pct(c.loss_to_client),
+        pct(c.duplicate),
+        pct(c.reorder),
+        c.reorder_max_hold.as_millis(),
+        c.seed
+    )
 }
 
 pub fn proxy(args: ProxyArgs) -> anyhow::Result<()> {
@@ -81,7 +130,7 @@ pub fn proxy(args: ProxyArgs) -> anyhow::Result<()> {
     );
     use std::io::Write;
     std::io::stdout().flush().ok();
-    tracing::info!(?config, "injecting faults");
+    tracing::info!("injecting faults: {}", describe(&config));
 
     let stop = Arc::new(AtomicBool::new(false));
     {

@@ -7,8 +7,15 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
 use clap::Args;
-use rsi_server::replay::{Percentiles, extract_session, replay_in_process};
+use rsi_proto::protocol::EthernetConfig;
+use rsi_proto::session::find_ipoc;
+use rsi_server::replay::{
+    MISMATCHES_SHOWN, Mismatch, Percentiles, ReplyComparer, extract_session, replay_in_process,
+};
 
+use sim_robot::udp::receive_until;
+
+use super::common::{Progress, fixed, parse_socket_addr};
 use super::serve::load_settings;
 
 /// Replay a pcap/pcapng recording of an RSI session.
@@ -19,36 +26,56 @@ pub struct ReplayArgs {
     /// The server's UDP port in the recording; default: where most `<Rob>` telegrams go.
     #[arg(long)]
     pub port: Option<u16>,
-    /// The plan to replay against; default: the server settings' plan, else the paper's plan.
-    #[arg(long, value_name = "PLAN.json")]
+    /// The plan to replay against (in process); default: the server settings' plan, else
+    /// the paper's plan.
+    #[arg(long, value_name = "PLAN.json", conflicts_with = "to")]
     pub plan: Option<PathBuf>,
-    /// Server settings (TOML) for the envelope and protocol options.
+    /// Server settings (TOML) for the envelope and protocol options [default: built-in].
     #[arg(long, value_name = "FILE.toml")]
     pub config: Option<PathBuf>,
     /// The controller's RSI_EthernetConfig.xml; default: the settings' one, else the embedded.
     #[arg(long, value_name = "FILE.xml")]
     pub ethernet_config: Option<PathBuf>,
     /// Largest accepted difference of a value (mm or degrees).
-    #[arg(long, default_value_t = 1e-4)]
+    #[arg(
+        long,
+        value_name = "MM|DEG",
+        default_value_t = 1e-4,
+        allow_negative_numbers = true
+    )]
     pub tolerance: f64,
-    /// Send the telegrams to this running server instead of replaying in process.
-    #[arg(long, value_name = "ADDR")]
+    /// Send the telegrams to this running server instead of replaying in process, and
+    /// compare its replies with the recorded ones.
+    #[arg(long, value_name = "HOST:PORT", value_parser = parse_socket_addr)]
     pub to: Option<SocketAddr>,
     /// With --to: `recorded` (the recording's timing), `fast` (back to back) or a cycle in ms.
-    #[arg(long, default_value = "recorded")]
+    #[arg(long, value_name = "recorded|fast|MS", default_value = "recorded")]
     pub pace: String,
     /// With --to: give the telegrams fresh, consistent IPOCs (the recorded step, from 1).
     #[arg(long)]
     pub rewrite_ipoc: bool,
-    /// With --to: a reply later than this (ms) is late; default: the recording's cycle.
-    #[arg(long, value_name = "MS")]
+    /// With --to: a reply later than this (ms) is late; default: the pace's cycle, else the
+    /// recording's.
+    #[arg(long, value_name = "MS", allow_negative_numbers = true)]
     pub cycle_ms: Option<f64>,
+    /// With --to: how long each reply is waited for, ms; default: the cycle, at least 100 ms.
+    #[arg(long, value_name = "MS", allow_negative_numbers = true)]
+    pub reply_timeout_ms: Option<f64>,
+    /// With --to: telegrams in a row without a reply before the replay gives up (as the
+    /// controller's ETHERNET Timeout).
+    #[arg(long, value_name = "N", default_value_t = 100)]
+    pub timeout: u32,
     /// Print the result as one JSON object.
     #[arg(long)]
     pub json: bool,
 }
 
 pub fn replay(args: ReplayArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        args.tolerance.is_finite() && args.tolerance >= 0.0,
+        "--tolerance must be a finite number >= 0 (mm or degrees), got {}",
+        args.tolerance
+    );
     // A rotated recording (FILE, FILE.1, ...) is read as one session from its first file.
     let (capture, files) = capture::read_capture_series(&args.file)?;
     if files.len() > 1 {
@@ -112,13 +139,41 @@ fn replace_ipoc(payload: &[u8], ipoc: u64) -> Vec<u8> {
     }
 }
 
+/// What a replay against a running server found.
 #[derive(serde::Serialize)]
-struct TimingReport {
+struct ToReport {
+    /// The server.
+    server: String,
+    /// Telegrams in the recording.
+    telegrams: usize,
+    /// Telegrams sent.
     sent: u64,
+    /// Replies received (with the telegram's IPOC, within the reply timeout).
     replies: u64,
+    /// Telegrams without a reply within the reply timeout.
     lost: u64,
+    /// Replies later than `cycle_ms`.
     late: u64,
+    /// Datagrams from the server with another IPOC than the telegram's (a reply that came
+    /// after its timeout), ignored.
+    stale: u64,
+    /// The lateness threshold, ms.
     cycle_ms: f64,
+    /// How long each reply was waited for, ms.
+    reply_timeout_ms: f64,
+    /// Replies compared with a recorded one.
+    compared: u64,
+    /// Replies that differ from the recorded one.
+    mismatches: u64,
+    /// The first few of them.
+    first_mismatches: Vec<Mismatch>,
+    /// Telegrams answered now but without a recorded reply.
+    produced_without_recorded: u64,
+    /// Recorded replies to telegrams not answered now (lost replies the recording has).
+    recorded_without_produced: u64,
+    /// The replay stopped after `--timeout` telegrams in a row without a reply.
+    gave_up: bool,
+    /// Telegram to reply, µs.
     turnaround: Percentiles,
 }
 
@@ -127,6 +182,20 @@ fn replay_to(
     session: &rsi_server::replay::Session<'_>,
     to: SocketAddr,
 ) -> anyhow::Result<()> {
+    // The replies are compared with the recorded ones in the controller config's layout.
+    let settings = load_settings(args.config.as_deref())?;
+    let ethernet = match args
+        .ethernet_config
+        .as_ref()
+        .or(settings.ethernet_config.as_ref())
+    {
+        Some(p) => EthernetConfig::load(p)?,
+        None => EthernetConfig::default_imfree(),
+    };
+    for w in ethernet.warnings() {
+        tracing::warn!("{w}");
+    }
+    let mut comparer = ReplyComparer::new(ethernet.receive_layout(), args.tolerance);
     let step = session.ipoc_step.unwrap_or(1).max(1);
     let recorded_cycle_ms = {
         let ts: Vec<u64> = session
@@ -155,11 +224,47 @@ fn replay_to(
         Some(p) if !p.is_zero() => p.as_secs_f64() * 1000.0,
         _ => recorded_cycle_ms.max(1.0),
     });
+    anyhow::ensure!(
+        cycle_ms.is_finite() && cycle_ms > 0.0,
+        "--cycle-ms must be a positive number of ms, got {cycle_ms}"
+    );
+    let wait = match args.reply_timeout_ms {
+        Some(ms) => {
+            anyhow::ensure!(
+                ms.is_finite() && ms > 0.0,
+                "--reply-timeout-ms must be a positive number of ms, got {ms}"
+            );
+            Duration::from_secs_f64(ms / 1000.0)
+        }
+        None => Duration::from_secs_f64((cycle_ms / 1000.0).max(0.1)),
+    };
+    anyhow::ensure!(args.timeout >= 1, "--timeout must be at least 1");
     let sock = UdpSocket::bind(if to.is_ipv4() { "0.0.0.0:0" } else { "[::]:0" })?;
-    let wait = Duration::from_secs_f64((cycle_ms / 1000.0).max(0.1));
     let mut buf = vec![0u8; 65536];
-    let (mut sent, mut replies, mut lost, mut late) = (0u64, 0u64, 0u64, 0u64);
-    let mut samples = Vec::with_capacity(session.exchanges.len());
+    let total = session.exchanges.len();
+    let mut report = ToReport {
+        server: to.to_string(),
+        telegrams: total,
+        sent: 0,
+        replies: 0,
+        lost: 0,
+        late: 0,
+        stale: 0,
+        cycle_ms,
+        reply_timeout_ms: wait.as_secs_f64() * 1000.0,
+        compared: 0,
+        mismatches: 0,
+        first_mismatches: Vec::new(),
+        produced_without_recorded: 0,
+        recorded_without_produced: 0,
+        gave_up: false,
+        turnaround: Percentiles::default(),
+    };
+    let mut lost_in_a_row = 0u32;
+    let mut first_unanswered = false;
+    let mut warned = false;
+    let mut samples = Vec::with_capacity(total);
+    let mut progress = Progress::new("replay", "telegram");
     let start = Instant::now();
     let first_ts = session
         .exchanges
@@ -174,46 +279,153 @@ fn replay_to(
         if due > now {
             std::thread::sleep(due - now);
         }
-        let payload = if args.rewrite_ipoc {
-            replace_ipoc(&ex.telegram.payload, 1 + step * k as u64)
+        let ipoc = if args.rewrite_ipoc {
+            Some(1 + step * k as u64)
         } else {
-            ex.telegram.payload.clone()
+            ex.ipoc
+        };
+        let payload = match (args.rewrite_ipoc, ipoc) {
+            (true, Some(i)) => replace_ipoc(&ex.telegram.payload, i),
+            _ => ex.telegram.payload.clone(),
         };
         let t = Instant::now();
         sock.send_to(&payload, to)?;
-        sent += 1;
-        sock.set_read_timeout(Some(wait))?;
-        match sock.recv_from(&mut buf) {
-            Ok(_) => {
+        report.sent += 1;
+        // The reply is the first datagram from the server with the telegram's IPOC within
+        // the timeout; a datagram with another IPOC is a late reply to an earlier telegram.
+        let reply_len = receive_until(&sock, t + wait, &mut buf, |from, bytes| {
+            if from != to {
+                return false;
+            }
+            if ipoc.is_some() && find_ipoc(bytes) != ipoc {
+                report.stale += 1;
+                return false;
+            }
+            true
+        })
+        .with_context(|| format!("receiving from {to}"))?;
+        match reply_len {
+            Some(n) => {
                 let dt = t.elapsed();
-                replies += 1;
+                report.replies += 1;
+                lost_in_a_row = 0;
                 if dt.as_secs_f64() * 1000.0 > cycle_ms {
-                    late += 1;
+                    report.late += 1;
                 }
                 samples.push(dt.as_nanos() as u64);
+                match ex.reply {
+                    Some(rec) => {
+                        report.compared += 1;
+                        let recorded = match (args.rewrite_ipoc, ipoc) {
+                            (true, Some(i)) => replace_ipoc(&rec.payload, i),
+                            _ => rec.payload.clone(),
+                        };
+                        if let Some(what) = comparer.compare(&recorded, &buf[..n]) {
+                            report.mismatches += 1;
+                            if report.first_mismatches.len() < MISMATCHES_SHOWN {
+                                report.first_mismatches.push(Mismatch {
+                                    index: k,
+                                    ipoc,
+                                    what,
+                                    recorded: String::from_utf8_lossy(&recorded).into_owned(),
+                                    produced: String::from_utf8_lossy(&buf[..n]).into_owned(),
+                                });
+                            }
+                        }
+                    }
+                    None => report.produced_without_recorded += 1,
+                }
             }
-            Err(_) => lost += 1,
+            None => {
+                report.lost += 1;
+                lost_in_a_row += 1;
+                if k == 0 {
+                    first_unanswered = true;
+                }
+                if ex.reply.is_some() {
+                    report.recorded_without_produced += 1;
+                }
+            }
+        }
+        progress.update(
+            k as u64 + 1,
+            total as u64,
+            format_args!(
+                "{} replies, {} lost, {} mismatches",
+                report.replies, report.lost, report.mismatches
+            ),
+        );
+        if lost_in_a_row == args.timeout.min(10) && !warned {
+            warned = true;
+            eprintln!(
+                "replay: no reply from {to} to the last {lost_in_a_row} telegrams (each waited for {} ms; the replay gives up after {} in a row)",
+                fixed(report.reply_timeout_ms, 0),
+                args.timeout
+            );
+        }
+        if lost_in_a_row >= args.timeout {
+            report.gave_up = true;
+            break;
         }
     }
-    let report = TimingReport {
-        sent,
-        replies,
-        lost,
-        late,
-        cycle_ms,
-        turnaround: Percentiles::from_ns(samples),
-    };
+    progress.finish();
+    report.turnaround = Percentiles::from_ns(samples);
     if args.json {
         println!("{}", serde_json::to_string(&report)?);
     } else {
         let t = &report.turnaround;
         println!(
-            "sent {} telegrams to {to}: {} replies, {} lost, {} later than {:.1} ms",
-            report.sent, report.replies, report.lost, report.late, report.cycle_ms
+            "sent {} of {} telegrams to {to}: {} replies, {} lost, {} later than {} ms, {} stale",
+            report.sent,
+            total,
+            report.replies,
+            report.lost,
+            report.late,
+            fixed(report.cycle_ms, 1),
+            report.stale
         );
         println!(
-            "turnaround: min {:.1} µs, median {:.1} µs, p99 {:.1} µs, p99.9 {:.1} µs, max {:.1} µs",
-            t.min_us, t.median_us, t.p99_us, t.p999_us, t.max_us
+            "replies compared with the recording {}, mismatches {} (answered now but not recorded {}, recorded but not answered now {})",
+            report.compared,
+            report.mismatches,
+            report.produced_without_recorded,
+            report.recorded_without_produced
+        );
+        if t.count > 0 {
+            println!(
+                "turnaround: min {:.1} µs, median {:.1} µs, p99 {:.1} µs, p99.9 {:.1} µs, max {:.1} µs",
+                t.min_us, t.median_us, t.p99_us, t.p999_us, t.max_us
+            );
+        }
+        for m in &report.first_mismatches {
+            println!("{m}");
+        }
+    }
+    if report.gave_up {
+        bail!(
+            "no replies from {to}: is `fsw-rsi serve` running? ({} telegrams in a row without an answer within {} ms; {} of {total} sent)",
+            lost_in_a_row,
+            fixed(report.reply_timeout_ms, 0),
+            report.sent
+        );
+    }
+    let no_recorded_replies = session.exchanges.iter().all(|e| e.reply.is_none());
+    if report.mismatches > 0
+        || report.recorded_without_produced > 0
+        || (no_recorded_replies && report.lost > 0)
+    {
+        let hint = if first_unanswered && report.replies > 0 {
+            "; the server did not answer the first telegram: a server that had a session \
+             before waits for a second telegram to confirm a new one, so its ramp-in starts a \
+             cycle later than recorded (replay against a freshly started server to compare)"
+        } else {
+            ""
+        };
+        bail!(
+            "{} replies differ from the recording and {} recorded replies were not answered by {to} ({} lost in all){hint}",
+            report.mismatches,
+            report.recorded_without_produced,
+            report.lost
         );
     }
     Ok(())

@@ -10,6 +10,8 @@ use rsi_server::record::{WireRecorder, session_comment};
 use rsi_server::server::{Direction, Server, apply_realtime};
 use rsi_server::settings::ServeSettings;
 
+use super::common::{check_recording, parse_socket_addr};
+
 /// Answer every RSI telegram with the plan's correction at the reported position.
 #[derive(Args, Debug)]
 pub struct ServeArgs {
@@ -22,10 +24,12 @@ pub struct ServeArgs {
     /// Plan made by `fsw-rsi plan`; default: the paper's plan, computed at start.
     #[arg(long, value_name = "PLAN.json")]
     pub plan: Option<PathBuf>,
-    /// Listen address, e.g. 0.0.0.0:49152 (127.0.0.1:0 picks a free port).
-    #[arg(long, value_name = "ADDR")]
+    /// Listen address (127.0.0.1:0 picks a free port) [default: 0.0.0.0:49152, or the config
+    /// file's `listen`].
+    #[arg(long, value_name = "HOST:PORT", value_parser = parse_socket_addr)]
     pub listen: Option<std::net::SocketAddr>,
-    /// Answer only this controller address, or `any`.
+    /// Answer only this controller's IP address, or `any` (a session then locks to the
+    /// address that started it) [default: any, or the config file's `controller`].
     #[arg(long, value_name = "IP|any")]
     pub controller: Option<String>,
     /// Do not ask for SCHED_FIFO and mlockall.
@@ -34,9 +38,15 @@ pub struct ServeArgs {
     /// Record every datagram received and sent as pcapng (Wireshark/tshark open it).
     #[arg(long, value_name = "FILE.pcapng")]
     pub record: Option<PathBuf>,
-    /// Start a new recording file after this many MB (FILE.1.pcapng, FILE.2.pcapng, ...).
+    /// Start a new recording file after this many MB (FILE.1.pcapng, FILE.2.pcapng, ...)
+    /// [default: one file].
     #[arg(long, value_name = "MB")]
     pub record_rotate_mb: Option<u64>,
+    /// Exit successfully even when the recording dropped datagrams (the real-time loop never
+    /// waits for the recorder: a datagram it cannot queue is dropped and counted); without
+    /// it such a run exits with status 1 after its summary.
+    #[arg(long)]
+    pub allow_record_drops: bool,
     /// Print the shutdown summary as one JSON object.
     #[arg(long)]
     pub json: bool,
@@ -90,7 +100,10 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<()> {
     }
     tracing::info!(
         plan = %plan_sha256,
-        mode = ?engine.mode,
+        mode = match engine.mode {
+            rsi_proto::engine::CorrectionMode::Absolute => "absolute",
+            rsi_proto::engine::CorrectionMode::Relative => "relative",
+        },
         ramp_in_cycles = engine.ramp_in_cycles,
         "limits (total, per cycle): {}",
         engine
@@ -198,6 +211,9 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<()> {
         if let Some(r) = &recorded {
             println!("recorded: {r}");
         }
+    }
+    if let Some(r) = &recorded {
+        check_recording(r, args.allow_record_drops)?;
     }
     Ok(())
 }

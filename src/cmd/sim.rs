@@ -14,6 +14,10 @@ use rsi_server::record::WireRecorder;
 use sim_robot::udp::{Pace, run_udp};
 use sim_robot::{SimConfig, Simulation};
 
+use super::common::{
+    Progress, check_output_file, check_recording, fixed, parse_socket_addr, prepare_output_dir,
+};
+
 #[derive(Clone, Copy, Debug, ValueEnum)]
 pub enum PaceArg {
     /// One cycle per cycle time, on absolute deadlines.
@@ -52,11 +56,11 @@ fn parse_cycle(s: &str) -> Result<u32, String> {
 /// The cell's settings shared by `sim` and `experiment`.
 #[derive(Args, Debug, Clone)]
 pub struct CellArgs {
-    /// The controller's RSI_EthernetConfig.xml; default: the embedded one.
+    /// The controller's RSI_EthernetConfig.xml [default: the embedded one, config/kuka/].
     #[arg(long, value_name = "FILE.xml")]
     pub ethernet_config: Option<PathBuf>,
     /// Controller cycle: 12 (IPO) or 4 (IPO_FAST) ms.
-    #[arg(long, default_value_t = 12, value_parser = parse_cycle)]
+    #[arg(long, value_name = "MS", default_value_t = 12, value_parser = parse_cycle)]
     pub cycle_ms: u32,
     /// Pacing.
     #[arg(long, value_enum, default_value_t = PaceArg::Fast)]
@@ -64,8 +68,14 @@ pub struct CellArgs {
     /// Correction mode of the controller (and of our server in `experiment`).
     #[arg(long, value_enum, default_value_t = ModeArg::Absolute)]
     pub mode: ModeArg,
-    /// The true robot is this much softer than the planner's model (0.1 = 10 %), every joint.
-    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    /// The true robot is this much softer than the planner's model (0.1 = 10 %, -0.1 = 10 %
+    /// stiffer), every joint.
+    #[arg(
+        long,
+        value_name = "FRACTION",
+        default_value_t = 0.0,
+        allow_negative_numbers = true
+    )]
     pub stiffness_error: f64,
     /// The simulated robot and plate (the ground truth).
     #[arg(long, value_enum, default_value_t = TruthArg::Full)]
@@ -78,19 +88,24 @@ pub struct CellArgs {
     #[arg(long, value_name = "EFFECT,...", value_delimiter = ',')]
     pub truth_with: Vec<sim_robot::Effect>,
     /// Rejected replies in a row before the controller breaks off (ETHERNET Timeout).
-    #[arg(long, default_value_t = 100)]
+    #[arg(long, value_name = "N", default_value_t = 100)]
     pub timeout: u32,
     /// IPOC of the first telegram.
-    #[arg(long, default_value_t = 1_000_000)]
+    #[arg(long, value_name = "IPOC", default_value_t = 1_000_000)]
     pub ipoc_start: u64,
-    /// IPOC step per cycle; default: the cycle in ms.
-    #[arg(long)]
+    /// IPOC step per cycle [default: the cycle in ms].
+    #[arg(long, value_name = "N")]
     pub ipoc_step: Option<u64>,
     /// Travel speed, mm/min.
-    #[arg(long, default_value_t = 300.0)]
+    #[arg(
+        long,
+        value_name = "MM_PER_MIN",
+        default_value_t = 300.0,
+        allow_negative_numbers = true
+    )]
     pub speed: f64,
-    /// How long the controller waits for each reply, ms (default: one cycle, as a real
-    /// controller judges; a longer wait in fast pace keeps host stalls from counting as late).
+    /// How long the controller waits for each reply, ms [default: one cycle, as a real
+    /// controller judges]; a longer wait in fast pace keeps host stalls from counting as late.
     #[arg(long, value_name = "MS")]
     pub reply_timeout_ms: Option<u64>,
 }
@@ -162,54 +177,145 @@ impl CellArgs {
 #[derive(Args, Debug)]
 pub struct SimArgs {
     /// The RSI server to talk to, e.g. 127.0.0.1:49152.
-    #[arg(long, value_name = "ADDR")]
+    #[arg(long, value_name = "HOST:PORT", value_parser = parse_socket_addr)]
     pub server: std::net::SocketAddr,
     #[command(flatten)]
     pub cell: CellArgs,
     /// Per-cycle CSV to write.
-    #[arg(long, value_name = "RUN.csv")]
+    #[arg(
+        short = 'o',
+        long = "out",
+        visible_alias = "output",
+        value_name = "RUN.csv"
+    )]
     pub out: Option<PathBuf>,
-    /// Record every telegram sent and reply received as pcapng.
+    /// Record every telegram sent and reply received as pcapng. In fast pace the controller
+    /// waits for the recorder rather than drop a datagram; in real time a recording that
+    /// dropped any is an error (exit status 1) unless --allow-record-drops.
     #[arg(long, value_name = "FILE.pcapng")]
     pub record: Option<PathBuf>,
+    /// In real time, accept a recording that dropped datagrams (they are counted in the
+    /// summary) instead of failing the run.
+    #[arg(long, requires = "record")]
+    pub allow_record_drops: bool,
     /// Print the summary as one JSON object.
     #[arg(long)]
     pub json: bool,
 }
 
-fn progress_printer(label: &'static str) -> impl FnMut(u64, u64) {
-    let interactive = std::io::IsTerminal::is_terminal(&std::io::stderr());
-    let mut last = 0u64;
-    move |k, n| {
-        let pct = (100 * k / n.max(1)).min(100);
-        if interactive {
-            eprint!("\r{label}: cycle {k}/{n} ({pct} %)   ");
-        } else if pct >= last + 25 {
-            last = pct;
-            eprintln!("{label}: cycle {k}/{n} ({pct} %)");
-        }
+/// The summary's statistics over the weld phase: none when no cycle welded.
+const WELD_STATISTICS: [&str; 10] = [
+    "rms_lateral_mm",
+    "max_lateral_mm",
+    "rms_normal_mm",
+    "max_normal_mm",
+    "mean_normal_mm",
+    "rms_along_track_mm",
+    "max_along_track_mm",
+    "force_rms_error_n",
+    "force_max_error_n",
+    "mean_force_n",
+];
+
+/// What crossed the wire, counted beside the simulation: to tell a silent server from one
+/// that answers wrongly.
+#[derive(Debug, Default)]
+struct Traffic {
+    /// Telegrams sent.
+    sent: u64,
+    /// Datagrams received from the server.
+    replies: u64,
+    /// Telegrams sent when the last datagram from the server came in.
+    sent_at_last_reply: u64,
+}
+
+/// Why a run that did not weld to the end failed, in words for the user.
+fn failure(
+    summary: &sim_robot::RunSummary,
+    traffic: &Traffic,
+    server: std::net::SocketAddr,
+    expected: u64,
+    stopped: bool,
+    timeout: u32,
+) -> Option<String> {
+    if summary.completed {
+        return None;
     }
+    let silent = traffic.sent.saturating_sub(traffic.sent_at_last_reply);
+    if summary.broke_off && traffic.replies == 0 {
+        return Some(format!(
+            "no replies from {server}: is `fsw-rsi serve` running? (the controller broke off after {} telegrams without an answer)",
+            traffic.sent
+        ));
+    }
+    if summary.broke_off && silent > u64::from(timeout) {
+        return Some(format!(
+            "no replies from {server}: is `fsw-rsi serve` running? (it answered until cycle {} of {expected}, then stopped; the controller broke off after {silent} telegrams without an answer)",
+            traffic.sent_at_last_reply
+        ));
+    }
+    if let Some(reason) = &summary.break_reason {
+        return Some(format!(
+            "the weld broke off at cycle {} of {expected}: {reason} (rejected replies: {} late or missing, {} wrong IPOC, {} wrong type, {} unparseable)",
+            summary.cycles,
+            summary.late,
+            summary.wrong_ipoc,
+            summary.wrong_type,
+            summary.unparseable
+        ));
+    }
+    Some(if stopped {
+        format!(
+            "stopped by a signal at cycle {} of {expected}: the weld did not finish",
+            summary.cycles
+        )
+    } else {
+        format!(
+            "the weld ended at cycle {} of {expected} without reaching the end of the seam",
+            summary.cycles
+        )
+    })
 }
 
 pub fn sim(args: SimArgs) -> anyhow::Result<()> {
+    // A run in real time takes minutes: outputs are checked before it starts.
+    if let Some(out) = &args.out {
+        check_output_file(out, "--out")?;
+    }
+    if let Some(record) = &args.record {
+        check_output_file(record, "--record")?;
+        if args.out.as_deref() == Some(record.as_path()) {
+            anyhow::bail!("--out and --record name the same file {}", record.display());
+        }
+    }
     let cfg = args.cell.config()?;
     let simulation_truth = cfg.truth.label();
     let mut simulation = Simulation::new(cfg)?;
+    let expected = simulation.expected_cycles();
     let stop = Arc::new(AtomicBool::new(false));
     {
         let flag = stop.clone();
         ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))
             .context("cannot install the Ctrl-C handler")?;
     }
+    let pace = args.cell.pace();
     let mut recorder: Option<WireRecorder> = None;
     let mut record_error: Option<anyhow::Error> = None;
+    let mut traffic = Traffic::default();
     let server = args.server;
+    let mut progress = Progress::new("sim", "cycle");
     let result = run_udp(
         &mut simulation,
         args.server,
-        args.cell.pace(),
+        pace,
         args.cell.reply_timeout(),
         |sent, local, bytes, t| {
+            if sent {
+                traffic.sent += 1;
+            } else {
+                traffic.replies += 1;
+                traffic.sent_at_last_reply = traffic.sent;
+            }
             if recorder.is_none()
                 && record_error.is_none()
                 && let Some(path) = &args.record
@@ -222,7 +328,12 @@ pub fn sim(args: SimArgs) -> anyhow::Result<()> {
                     None,
                     concat!("fsw-rsi sim ", env!("CARGO_PKG_VERSION")),
                 ) {
-                    Ok(r) => recorder = Some(r),
+                    Ok(mut r) => {
+                        // In fast pace nothing is late: the controller waits for the writer
+                        // rather than drop a datagram. In real time it never waits.
+                        r.set_blocking(pace == Pace::Fast);
+                        recorder = Some(r)
+                    }
                     Err(e) => {
                         record_error =
                             Some(anyhow::anyhow!("cannot record to {}: {e}", path.display()))
@@ -238,12 +349,10 @@ pub fn sim(args: SimArgs) -> anyhow::Result<()> {
                 }
             }
         },
-        progress_printer("sim"),
+        |k, n| progress.update(k, n, format_args!("")),
         || stop.load(Ordering::Relaxed),
     );
-    if std::io::IsTerminal::is_terminal(&std::io::stderr()) {
-        eprintln!();
-    }
+    progress.finish();
     if let Some(e) = record_error {
         return Err(e);
     }
@@ -260,16 +369,25 @@ pub fn sim(args: SimArgs) -> anyhow::Result<()> {
     }
     if args.json {
         let mut v = serde_json::to_value(&summary)?;
+        if summary.weld_cycles == 0 {
+            for key in WELD_STATISTICS {
+                v[key] = serde_json::Value::Null;
+            }
+        }
         v["truth"] = simulation_truth.into();
         v["stale_replies"] = net.stale_replies.into();
+        v["replies_received"] = traffic.replies.into();
         if let Some(r) = &recorded {
-            v["recorded"] =
-                serde_json::json!({"datagrams": r.datagrams_written, "dropped": r.dropped});
+            v["recorded"] = serde_json::json!({
+                "datagrams": r.datagrams_written,
+                "dropped": r.dropped,
+                "unwritten": r.unwritten,
+            });
         }
         println!("{v}");
     } else {
         println!(
-            "cycles {} (weld {}), rejected {} (late {}, wrong IPOC {}, wrong type {}, unparseable {}), broke off: {}",
+            "cycles {} of {expected} (weld {}), rejected {} (late {}, wrong IPOC {}, wrong type {}, unparseable {}), broke off: {}",
             summary.cycles,
             summary.weld_cycles,
             summary.rejected,
@@ -279,19 +397,39 @@ pub fn sim(args: SimArgs) -> anyhow::Result<()> {
             summary.unparseable,
             summary.break_reason.as_deref().unwrap_or("no")
         );
-        println!(
-            "truth: {simulation_truth}; lateral deviation RMS {:.3} mm, max {:.3} mm; normal RMS {:.3} mm; along-track lag RMS {:.3} mm; axial force mean {:.1} N, RMS error {:.1} N, max error {:.1} N",
-            summary.rms_lateral_mm,
-            summary.max_lateral_mm,
-            summary.rms_normal_mm,
-            summary.rms_along_track_mm,
-            summary.mean_force_n,
-            summary.force_rms_error_n,
-            summary.force_max_error_n
-        );
+        if summary.weld_cycles > 0 {
+            println!(
+                "truth: {simulation_truth}; {}lateral deviation RMS {} mm, max {} mm; normal RMS {} mm; along-track lag RMS {} mm; axial force mean {} N, RMS error {} N, max error {} N",
+                if summary.completed {
+                    String::new()
+                } else {
+                    format!("over the {} weld cycles run: ", summary.weld_cycles)
+                },
+                fixed(summary.rms_lateral_mm, 3),
+                fixed(summary.max_lateral_mm, 3),
+                fixed(summary.rms_normal_mm, 3),
+                fixed(summary.rms_along_track_mm, 3),
+                fixed(summary.mean_force_n, 1),
+                fixed(summary.force_rms_error_n, 1),
+                fixed(summary.force_max_error_n, 1)
+            );
+        }
         if let Some(r) = &recorded {
             println!("recorded: {r}");
         }
+    }
+    if let Some(why) = failure(
+        &summary,
+        &traffic,
+        server,
+        expected,
+        stop.load(Ordering::Relaxed),
+        args.cell.timeout,
+    ) {
+        anyhow::bail!(why);
+    }
+    if let Some(r) = &recorded {
+        check_recording(r, args.allow_record_drops)?;
     }
     Ok(())
 }
@@ -300,8 +438,14 @@ pub fn sim(args: SimArgs) -> anyhow::Result<()> {
 /// compensation; a table beside the paper's figures, CSVs and SVG plots.
 #[derive(Args, Debug)]
 pub struct ExperimentArgs {
-    /// Directory for the per-cycle CSVs and the plots.
-    #[arg(long, value_name = "DIR", default_value = "out/experiment")]
+    /// Directory for the per-cycle CSVs and the plots (created if needed).
+    #[arg(
+        short = 'o',
+        long = "out",
+        visible_alias = "output",
+        value_name = "DIR",
+        default_value = "out/experiment"
+    )]
     pub out: PathBuf,
     #[command(flatten)]
     pub cell: CellArgs,
@@ -311,6 +455,12 @@ pub struct ExperimentArgs {
 }
 
 pub fn experiment(args: ExperimentArgs) -> anyhow::Result<()> {
+    // Both welds take minutes in real time: the output directory is checked before they run.
+    prepare_output_dir(
+        &args.out,
+        "--out",
+        &["run-compensated.csv", "run-uncompensated.csv"],
+    )?;
     let opts = ExperimentOptions {
         sim: args.cell.config()?,
         pace: args.cell.pace(),
@@ -318,18 +468,22 @@ pub fn experiment(args: ExperimentArgs) -> anyhow::Result<()> {
         reply_timeout: args.cell.reply_timeout(),
     };
     let t0 = std::time::Instant::now();
-    let mut comp = progress_printer("compensated");
-    let mut uncomp = progress_printer("uncompensated");
+    let mut comp = Progress::new("compensated", "cycle");
+    let mut uncomp = Progress::new("uncompensated", "cycle");
+    let mut second = false;
     let report = run_experiment(&opts, |label, k, n| {
         if label == "compensated" {
-            comp(k, n)
+            comp.update(k, n, format_args!(""))
         } else {
-            uncomp(k, n)
+            if !second {
+                // The first run's line ends where the second's starts.
+                comp.finish();
+                second = true;
+            }
+            uncomp.update(k, n, format_args!(""))
         }
     })?;
-    if std::io::IsTerminal::is_terminal(&std::io::stderr()) {
-        eprintln!();
-    }
+    uncomp.finish();
     let files = report.write_outputs(&args.out)?;
     if args.json {
         let mut v = report.summary_json();

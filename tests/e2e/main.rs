@@ -1,13 +1,15 @@
 //! The end-to-end tests of the `fsw-rsi` binary and the crates together, one test binary (one
 //! link on CI): `serve` over real UDP, the closed loop against the simulated cell, the
 //! controller's judgement, faults (network, controller and server restarts, plan swaps),
-//! hostile input to the serve process, recording and replay, the shipped configuration.
+//! hostile input to the serve process, recording and replay, the shipped configuration, the
+//! commands' exit status when their work failed.
 
 mod faults_support;
 mod support;
 
 mod closed_loop;
 mod controller_behaviour;
+mod exit_status;
 mod faults_controller;
 mod faults_network;
 mod faults_server_restart;
