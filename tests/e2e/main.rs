@@ -2,13 +2,15 @@
 //! link on CI): `serve` over real UDP, the closed loop against the simulated cell, the
 //! controller's judgement, faults (network, controller and server restarts, plan swaps),
 //! hostile input to the serve process, recording and replay, the shipped configuration, the
-//! stiffness identification (`sim-measure`, `identify`, `experiment --robot`).
+//! stiffness identification (`sim-measure`, `identify`, `experiment --robot`), on-line
+//! compensation, the commands' exit status when their work failed.
 
 mod faults_support;
 mod support;
 
 mod closed_loop;
 mod controller_behaviour;
+mod exit_status;
 mod faults_controller;
 mod faults_network;
 mod faults_server_restart;
