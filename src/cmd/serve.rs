@@ -40,6 +40,26 @@ pub struct ServeArgs {
     /// Print the shutdown summary as one JSON object.
     #[arg(long)]
     pub json: bool,
+    /// Serve the live monitor (status page, /metrics, /status; read-only) on this address;
+    /// without a value 127.0.0.1:8080 (port 0 picks a free port). Loopback only unless
+    /// --monitor-remote.
+    #[arg(
+        long,
+        value_name = "ADDR",
+        num_args = 0..=1,
+        default_missing_value = "127.0.0.1:8080"
+    )]
+    pub monitor: Option<std::net::SocketAddr>,
+    /// Allow the monitor to listen on an address other than loopback.
+    #[arg(long)]
+    pub monitor_remote: bool,
+    /// Send one JSON datagram per cycle to this address (PlotJuggler's UDP server, JSON).
+    #[arg(long, value_name = "ADDR")]
+    pub telemetry_udp: Option<std::net::SocketAddr>,
+    /// Read the settings, the Ethernet config and the plan, print the envelope, the POSCORR
+    /// limits the plan needs and the warnings, and exit (0 when all is well) without binding.
+    #[arg(long)]
+    pub check: bool,
 }
 
 pub fn load_settings(config: Option<&std::path::Path>) -> anyhow::Result<ServeSettings> {
@@ -70,7 +90,26 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<()> {
         settings.realtime.fifo_priority = 0;
         settings.realtime.lock_memory = false;
     }
+    if let Some(m) = args.monitor {
+        settings.monitor.listen = Some(m);
+    }
+    if args.monitor_remote {
+        settings.monitor.allow_remote = true;
+    }
+    if let Some(t) = args.telemetry_udp {
+        settings.monitor.telemetry_udp = Some(t);
+    }
+    settings
+        .monitor
+        .check()
+        .map_err(|(field, problem)| anyhow::anyhow!("{field}: {problem}"))?;
+    if settings.plan.is_none() && settings.plan_watch_ms.is_some_and(|ms| ms > 0) {
+        anyhow::bail!("plan_watch_ms needs a plan file (`plan` or --plan) to watch");
+    }
     let session = settings.load_session()?;
+    if args.check {
+        return check_report(&settings, args.config.as_deref(), &session, args.json);
+    }
     for w in session.ethernet.warnings() {
         tracing::warn!("{w}");
     }
@@ -115,6 +154,37 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<()> {
         ),
         None => None,
     };
+    // The monitor's runtime starts here, on this ordinary thread, before the server thread
+    // takes its real-time settings: its threads must not inherit SCHED_FIFO or the pinning.
+    let (publisher, monitor) = match settings.monitor.options() {
+        Some(opts) => {
+            let (publisher, feed) = monitor::channel(monitor::DEFAULT_CAPACITY);
+            let mut info = monitor::MonitorInfo::new("fsw-rsi serve").with_plan(
+                &settings
+                    .plan
+                    .as_ref()
+                    .map_or_else(|| "<the paper's plan>".into(), |p| p.display().to_string()),
+                &session.plan,
+            );
+            if let Some(c) = &args.config {
+                info = info.with_config(
+                    monitor::Fingerprint::of_file("settings", c)
+                        .with_context(|| format!("cannot read {}", c.display()))?,
+                );
+            }
+            info = info.with_config(monitor::Fingerprint {
+                role: "ethernet config".into(),
+                path: ethernet_name.clone(),
+                sha256: session.ethernet_sha256.clone(),
+            });
+            let m = monitor::Monitor::start(feed.clone(), info, opts)
+                .context("cannot start the monitor")?;
+            // Diagnostics go to stderr, results to stdout (with --json, one JSON object).
+            eprintln!("fsw-rsi serve: {}", m.startup_line());
+            (Some(publisher), Some((m, feed)))
+        }
+        None => (None, None),
+    };
     // Diagnostics go to stderr, results to stdout (with --json, stdout is one JSON object).
     eprintln!("fsw-rsi serve: listening on {addr}");
 
@@ -144,30 +214,29 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<()> {
                 .context("cannot start the plan watcher")?,
             )
         }
-        (None, Some(ms)) if ms > 0 => {
-            anyhow::bail!("plan_watch_ms needs a plan file (`plan` or --plan) to watch")
-        }
         _ => None,
     };
     let realtime = options.realtime;
     let flag = shutdown.clone();
-    let (summary, recorder) = std::thread::Builder::new()
+    let (summary, recorder, published) = std::thread::Builder::new()
         .name("rsi-server".into())
         .spawn(move || {
             for w in apply_realtime(&realtime) {
                 tracing::warn!("{w}");
             }
             let mut recorder = recorder;
-            let summary = server.run(&flag, |dir, peer, bytes, t| {
-                if let Some(r) = recorder.as_mut() {
-                    match dir {
-                        Direction::FromController => r.received(peer, bytes, t),
-                        Direction::ToController => r.sent(peer, bytes, t),
-                        Direction::StopRequested => r.event(t, rsi_server::replay::STOP_EVENT),
-                    };
-                }
-            });
-            (summary, recorder)
+            let mut publisher = publisher;
+            let summary =
+                server.run_with_monitor(&flag, publisher.as_mut(), |dir, peer, bytes, t| {
+                    if let Some(r) = recorder.as_mut() {
+                        match dir {
+                            Direction::FromController => r.received(peer, bytes, t),
+                            Direction::ToController => r.sent(peer, bytes, t),
+                            Direction::StopRequested => r.event(t, rsi_server::replay::STOP_EVENT),
+                        };
+                    }
+                });
+            (summary, recorder, publisher.map(|p| p.published()))
         })
         .context("cannot start the server thread")?
         .join()
@@ -176,6 +245,16 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<()> {
     if let Some(w) = watcher {
         let _ = w.join();
     }
+    let monitored = monitor.map(|(m, feed)| {
+        let v = serde_json::json!({
+            "url": m.url(),
+            "published": published.unwrap_or(feed.published()),
+            "missed": feed.missed(),
+            "telemetry_sent": m.telemetry_counts().0,
+        });
+        m.stop();
+        v
+    });
     let summary = summary?;
     let recorded = match recorder {
         Some(r) => Some(r.finish().context("recording")?),
@@ -192,6 +271,9 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<()> {
                 "files": r.files,
             });
         }
+        if let Some(m) = monitored {
+            v["monitor"] = m;
+        }
         println!("{v}");
     } else {
         println!("{summary}");
@@ -199,5 +281,190 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<()> {
             println!("recorded: {r}");
         }
     }
+    Ok(())
+}
+
+/// `serve --check`: what the settings, the Ethernet config and the plan make (the envelope,
+/// the POSCORR limits the plan needs, the monitor), and the warnings, without binding a socket.
+/// Everything was loaded and checked by the caller (an error there exits non-zero).
+fn check_report(
+    settings: &ServeSettings,
+    config: Option<&std::path::Path>,
+    session: &rsi_server::settings::Session,
+    json: bool,
+) -> anyhow::Result<()> {
+    use plan::krl::{POSCORR_MARGIN_DEG, POSCORR_MARGIN_MM, poscorr_limits};
+    let engine = session.core.engine().config();
+    let poscorr = poscorr_limits(&session.plan, POSCORR_MARGIN_MM, POSCORR_MARGIN_DEG);
+    let axes: Vec<plan::Axis> = plan::PlanEvaluator::new(&session.plan).axes().collect();
+    let mut warnings: Vec<String> = session.ethernet.warnings().to_vec();
+    if matches!(
+        session.core.policy().controller,
+        rsi_proto::ControllerFilter::Any
+    ) {
+        warnings.push(
+            "controller = \"any\": any address is answered (a session locks to the first one); set `controller` to restrict".into(),
+        );
+    }
+    for (axis, limit) in engine.limits.iter() {
+        let needed = poscorr.axes[axis.index()];
+        if limit.total > needed + 1e-9 {
+            warnings.push(format!(
+                "envelope {axis} total ±{:.3} {u} exceeds the POSCORR limit ±{needed:.3} {u} the plan needs: a correction the server allows would make the controller's POSCORR stop the robot (lower [envelope] or raise POSCORR)",
+                limit.total,
+                u = axis.unit()
+            ));
+        }
+    }
+    if engine.mode == rsi_proto::CorrectionMode::Relative {
+        let prefix = format!("{}.", settings.protocol.correction);
+        for e in session.ethernet.receive_elements() {
+            if e.hold_on && e.tag.starts_with(&prefix) {
+                warnings.push(format!(
+                    "relative mode with HOLDON=1 on {}: a late reply makes the controller repeat the last increment (see the README); use absolute mode or HOLDON=0",
+                    e.tag
+                ));
+            }
+        }
+    }
+    if settings.state_file.is_none() {
+        warnings.push(
+            "no state_file: a server restarted mid-weld starts from zero while the controller holds the old correction (docs/hardening.md)".into(),
+        );
+    }
+    let plan_path = settings
+        .plan
+        .as_ref()
+        .map_or_else(|| "<the paper's plan>".into(), |p| p.display().to_string());
+    let monitor = settings.monitor.options();
+    if json {
+        let limits: serde_json::Map<String, serde_json::Value> = engine
+            .limits
+            .iter()
+            .map(|(a, l)| {
+                (
+                    a.to_string(),
+                    serde_json::json!({ "total": l.total, "per_cycle": l.per_cycle }),
+                )
+            })
+            .collect();
+        let pos: serde_json::Map<String, serde_json::Value> = plan::Axis::ALL
+            .iter()
+            .map(|a| (a.to_string(), poscorr.axes[a.index()].into()))
+            .collect();
+        let v = serde_json::json!({
+            "ok": true,
+            "settings": config.map(|c| c.display().to_string()),
+            "plan": {
+                "path": plan_path,
+                "sha256": session.plan_sha256,
+                "axes": axes.iter().map(ToString::to_string).collect::<Vec<_>>(),
+            },
+            "ethernet_config": {
+                "path": session.ethernet.source_name(),
+                "sha256": session.ethernet_sha256,
+                "sentype": session.ethernet.sentype(),
+                "port": session.ethernet.port(),
+            },
+            "listen": settings.listen.to_string(),
+            "controller": settings.controller,
+            "envelope": {
+                "mode": engine.mode,
+                "ramp_in_cycles": engine.ramp_in_cycles,
+                "ramp_out_cycles": engine.ramp_out_cycles,
+                "restart_gap_cycles": engine.restart_gap_cycles,
+                "limits": limits,
+            },
+            "poscorr": {
+                "margin_mm": POSCORR_MARGIN_MM,
+                "margin_deg": POSCORR_MARGIN_DEG,
+                "limits": pos,
+                "max_trans_mm": poscorr.max_trans_mm,
+                "max_rot_deg": poscorr.max_rot_deg,
+            },
+            "monitor": monitor.as_ref().map(|m| serde_json::json!({
+                "listen": m.listen.map(|a| a.to_string()),
+                "allow_remote": m.allow_remote,
+                "telemetry_udp": m.telemetry_udp.map(|a| a.to_string()),
+                "stream_hz": m.stream_hz,
+            })),
+            "warnings": warnings,
+        });
+        println!("{v}");
+        return Ok(());
+    }
+    let unit = |a: plan::Axis| a.unit();
+    println!(
+        "settings: {}",
+        config.map_or_else(|| "<built-in defaults>".into(), |c| c.display().to_string())
+    );
+    println!(
+        "plan: {plan_path} (sha256 {}), axes {}",
+        session.plan_sha256,
+        axes.iter()
+            .map(ToString::to_string)
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    println!(
+        "ethernet config: {} (sha256 {}), SENTYPE {}, port {}",
+        session.ethernet.source_name(),
+        session.ethernet_sha256,
+        session.ethernet.sentype(),
+        session.ethernet.port()
+    );
+    println!(
+        "listen {}, controller {}",
+        settings.listen, settings.controller
+    );
+    println!(
+        "envelope: mode {}, ramp in {} cycles, ramp out {} cycles, restart gap {} cycles",
+        match engine.mode {
+            rsi_proto::CorrectionMode::Absolute => "absolute",
+            rsi_proto::CorrectionMode::Relative => "relative",
+        },
+        engine.ramp_in_cycles,
+        engine.ramp_out_cycles,
+        engine.restart_gap_cycles
+    );
+    println!("  limits (total, per cycle):");
+    for (a, l) in engine.limits.iter() {
+        if l.total > 0.0 {
+            println!(
+                "    {:<2} ±{:.3} / {:.3} {}",
+                a.attribute(),
+                l.total,
+                l.per_cycle,
+                unit(a)
+            );
+        } else {
+            println!("    {:<2} not corrected", a.attribute());
+        }
+    }
+    println!(
+        "POSCORR limits the plan needs (largest |correction| + {POSCORR_MARGIN_MM} mm / {POSCORR_MARGIN_DEG} deg):"
+    );
+    for line in poscorr.lines() {
+        println!("    {line}");
+    }
+    match &monitor {
+        Some(m) => println!(
+            "monitor: {}{}",
+            m.listen
+                .map_or_else(|| "no HTTP side".into(), |a| format!("http://{a}/")),
+            m.telemetry_udp
+                .map_or_else(String::new, |t| format!(", telemetry to udp://{t}"))
+        ),
+        None => println!("monitor: off"),
+    }
+    if warnings.is_empty() {
+        println!("warnings: none");
+    } else {
+        println!("warnings:");
+        for w in &warnings {
+            println!("  - {w}");
+        }
+    }
+    println!("ok");
     Ok(())
 }

@@ -22,10 +22,6 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use monitor::{Counts, CycleFlags, CycleRecord, Deviation, Monitor, MonitorInfo, MonitorOptions};
 use plan::PerAxis;
 
-#[path = "../tests/monitor/http.rs"]
-#[allow(dead_code)]
-mod http;
-
 fn record(i: u64) -> CycleRecord {
     let x = i as f64;
     CycleRecord {
@@ -208,7 +204,7 @@ fn paced_figures() {
             .map(|_| {
                 let stop = stop.clone();
                 std::thread::spawn(move || {
-                    let mut s = http::EventStream::open(addr);
+                    let mut s = test_support::http::EventStream::open(addr);
                     while !stop.load(Ordering::Relaxed) {
                         if s.ends_within(Duration::from_millis(200)) {
                             break;

@@ -25,6 +25,7 @@ use std::sync::mpsc::{Receiver, Sender};
 use std::time::{Duration, Instant};
 
 use hdrhistogram::Histogram;
+use monitor::{Counts, CycleRecord, Publisher, SessionState};
 use rsi_proto::state::{STATE_RECORD_LEN, SessionSnapshot, decode_state, encode_state};
 use rsi_proto::{CoreEvent, Handled, Ignored, PlanSwap, RsiCore, Timestamp};
 
@@ -435,8 +436,23 @@ impl Server {
     /// there, or after the ramp-out plus one second ([`RsiCore::finished`]); a second request
     /// ends it at once. The summary's `stop` says how it ended.
     pub fn run<S: StopSignal + ?Sized>(
+        self,
+        shutdown: &S,
+        on_datagram: impl FnMut(Direction, SocketAddr, &[u8], Instant),
+    ) -> Result<ServerSummary, ServerError> {
+        self.run_with_monitor(shutdown, None, on_datagram)
+    }
+
+    /// As [`Server::run`], publishing into the live monitor's ring when `monitor` is given
+    /// (docs/monitor.md): one [`CycleRecord`] per reply sent (IPOC, path parameter, reported
+    /// position, correction, flags, projection residual, Delay, receive-to-send turnaround)
+    /// with the loop's [`Counts`], and the counts alone after a datagram that got no reply and
+    /// after a timeout. Each is a fixed number of atomic stores into memory allocated before
+    /// the loop: no allocation, no lock, no system call, never waiting for a reader.
+    pub fn run_with_monitor<S: StopSignal + ?Sized>(
         mut self,
         shutdown: &S,
+        mut monitor: Option<&mut Publisher>,
         mut on_datagram: impl FnMut(Direction, SocketAddr, &[u8], Instant),
     ) -> Result<ServerSummary, ServerError> {
         let mut buf = vec![0u8; 65536];
@@ -455,6 +471,8 @@ impl Server {
         let mut last_summary = Instant::now();
         let mut stopping = false;
         let mut aborted = false;
+        // The flags of the last cycle answered, for the session state the monitor shows.
+        let mut last_flags = rsi_proto::CycleFlags::default();
         loop {
             let requests = shutdown.requests();
             if requests >= 1 && !stopping {
@@ -492,6 +510,9 @@ impl Server {
                     ) =>
                 {
                     self.core.handle_timeout(stamp(Instant::now()));
+                    if let Some(m) = monitor.as_deref() {
+                        m.set_counts(&self.monitor_counts(summary.replied, &last_flags));
+                    }
                     self.log_events();
                     if last_summary.elapsed() >= interval {
                         last_summary = Instant::now();
@@ -510,8 +531,13 @@ impl Server {
             if !matches!(handled, Handled::Foreign) {
                 on_datagram(Direction::FromController, from, &buf[..n], t0);
             }
+            let mut published = false;
             match handled {
-                Handled::Reply { output, .. } => {
+                Handled::Reply {
+                    ipoc,
+                    output,
+                    degraded,
+                } => {
                     if let Some(file) = &self.state
                         && let Some(snap) = self.core.snapshot()
                         && let Err(e) = file.write_all_at(&encode_state(&snap), 0)
@@ -528,8 +554,19 @@ impl Server {
                         Ok(_) => {
                             let t1 = Instant::now();
                             summary.replied += 1;
-                            let _ = hist.record(((t1 - t0).as_nanos() as u64).max(1));
+                            let turnaround_ns = ((t1 - t0).as_nanos() as u64).max(1);
+                            let _ = hist.record(turnaround_ns);
                             on_datagram(Direction::ToController, from, &out, t1);
+                            last_flags = output.flags;
+                            if let Some(m) = monitor.as_deref_mut() {
+                                let record =
+                                    self.monitor_record(ipoc, &output, degraded, turnaround_ns);
+                                m.publish(
+                                    &record,
+                                    &self.monitor_counts(summary.replied, &last_flags),
+                                );
+                                published = true;
+                            }
                         }
                         Err(_) => summary.send_errors += 1,
                     }
@@ -581,12 +618,22 @@ impl Server {
                     tracing::error!(error = %e, "reply could not be written (none sent)");
                 }
             }
+            if !published && let Some(m) = monitor.as_deref() {
+                m.set_counts(&self.monitor_counts(summary.replied, &last_flags));
+            }
             self.log_events();
             if last_summary.elapsed() >= interval {
                 last_summary = Instant::now();
                 summary.fill_from(&self.core);
                 log_summary(&self.core, &summary);
             }
+        }
+        if let Some(m) = monitor.as_deref() {
+            let mut counts = self.monitor_counts(summary.replied, &last_flags);
+            if stopping {
+                counts.state = SessionState::Stopped;
+            }
+            m.set_counts(&counts);
         }
         summary.fill_from(&self.core);
         if stopping {
@@ -619,6 +666,38 @@ impl Server {
             }
         };
         Ok(summary)
+    }
+
+    /// The monitor's record of a cycle answered: what the engine read of the telegram (the
+    /// position, mm, base frame; the Delay count), where on the plan it was found (u, the
+    /// projection residual, mm) and what it answered.
+    fn monitor_record(
+        &self,
+        ipoc: u64,
+        output: &rsi_proto::CycleOutput,
+        degraded: bool,
+        turnaround_ns: u64,
+    ) -> CycleRecord {
+        let input = self.core.last_input();
+        let mut record = CycleRecord::from_reply(ipoc, output, degraded);
+        record.u = output.path.u;
+        record.position = input.position.unwrap_or([f64::NAN; 3]);
+        record.residual_mm = input.position.map(|_| output.path.residual_mm);
+        record.delay = input.delay;
+        record.turnaround_ns = turnaround_ns;
+        record
+    }
+
+    /// The loop's counters and session state as the monitor shows them.
+    fn monitor_counts(&self, replied: u64, last_flags: &rsi_proto::CycleFlags) -> Counts {
+        let state =
+            SessionState::from_core(self.core.session_active(), last_flags, self.core.stopped());
+        Counts::from_core(
+            replied,
+            self.core.counters(),
+            self.core.engine().counters(),
+            state,
+        )
     }
 
     fn log_events(&mut self) {

@@ -67,6 +67,75 @@ impl Default for RealtimeSettings {
     }
 }
 
+/// `[monitor]`: the live monitor (docs/monitor.md), off unless `listen` or `telemetry_udp` is
+/// set.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MonitorSettings {
+    /// Where the status page, `/metrics` and `/status` are served (e.g. `127.0.0.1:8080`);
+    /// none: no HTTP side.
+    pub listen: Option<SocketAddr>,
+    /// Whether `listen` may be an address other than loopback (the monitor is read-only, but
+    /// it shows the plan and the session to whoever connects).
+    pub allow_remote: bool,
+    /// Where to send one JSON datagram per cycle (PlotJuggler's UDP server); none: no
+    /// telemetry.
+    pub telemetry_udp: Option<SocketAddr>,
+    /// Samples per second of the page's live stream, 1 to 100.
+    pub stream_hz: f64,
+}
+
+impl Default for MonitorSettings {
+    fn default() -> Self {
+        let d = monitor::MonitorOptions::default();
+        Self {
+            listen: None,
+            allow_remote: d.allow_remote,
+            telemetry_udp: d.telemetry_udp,
+            stream_hz: d.stream_hz,
+        }
+    }
+}
+
+impl MonitorSettings {
+    /// The monitor's options; `None` when neither the HTTP side nor the telemetry is asked
+    /// for.
+    pub fn options(&self) -> Option<monitor::MonitorOptions> {
+        (self.listen.is_some() || self.telemetry_udp.is_some()).then(|| monitor::MonitorOptions {
+            listen: self.listen,
+            allow_remote: self.allow_remote,
+            telemetry_udp: self.telemetry_udp,
+            stream_hz: self.stream_hz,
+            ..monitor::MonitorOptions::default()
+        })
+    }
+
+    /// The first problem with the values, as (key, what was expected).
+    pub fn check(&self) -> Result<(), (&'static str, String)> {
+        if !(1.0..=100.0).contains(&self.stream_hz) {
+            return Err((
+                "monitor.stream_hz",
+                format!(
+                    "expected 1 to 100 samples per second, got {}",
+                    self.stream_hz
+                ),
+            ));
+        }
+        if let Some(addr) = self.listen
+            && !addr.ip().is_loopback()
+            && !self.allow_remote
+        {
+            return Err((
+                "monitor.listen",
+                format!(
+                    "{addr} is not a loopback address: set `allow_remote = true` (or --monitor-remote) to serve the monitor beyond this host"
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// The whole file.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -98,6 +167,8 @@ pub struct ServeSettings {
     /// plan is checked and takes effect at the next session start. None: the plan is read
     /// once at start.
     pub plan_watch_ms: Option<u64>,
+    /// `[monitor]`.
+    pub monitor: MonitorSettings,
 }
 
 impl Default for ServeSettings {
@@ -116,6 +187,7 @@ impl Default for ServeSettings {
             record: None,
             state_file: None,
             plan_watch_ms: None,
+            monitor: MonitorSettings::default(),
         }
     }
 }
@@ -156,6 +228,13 @@ impl ServeSettings {
             .map_err(|problem| SettingsError::Invalid {
                 source_name: source_name.into(),
                 field: "controller".into(),
+                problem,
+            })?;
+        s.monitor
+            .check()
+            .map_err(|(field, problem)| SettingsError::Invalid {
+                source_name: source_name.into(),
+                field: field.into(),
                 problem,
             })?;
         Ok(s)

@@ -74,6 +74,13 @@ pub fn allocations_in<R>(f: impl FnOnce() -> R) -> (R, u64) {
     (r, ALLOCATIONS.with(Cell::get) - before)
 }
 
+/// Allocations this thread has made so far (since it started). For code that cannot be wrapped
+/// in [`allocations_in`], e.g. a loop that runs until told to stop: read it from a callback the
+/// loop calls on its own thread, once after warm-up and once at the end.
+pub fn thread_allocations() -> u64 {
+    ALLOCATIONS.with(Cell::get)
+}
+
 /// The peak of live heap bytes this thread reached while running `f`, above what was live
 /// when it started.
 pub fn peak_bytes_in<R>(f: impl FnOnce() -> R) -> (R, isize) {

@@ -8,8 +8,8 @@ use std::time::{Duration, Instant};
 
 use monitor::MonitorOptions;
 
-use crate::cdp::Chromium;
 use crate::server::Running;
+use test_support::cdp::Chromium;
 
 fn wait_for(c: &mut Chromium, expr: &str, what: &str) -> serde_json::Value {
     let deadline = Instant::now() + Duration::from_secs(30);

@@ -6,9 +6,7 @@
 static ALLOC: test_support::CountingAllocator = test_support::CountingAllocator;
 
 mod browser;
-mod cdp;
 mod fake;
-mod http;
 mod record;
 mod ring;
 mod server;

@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use monitor::{Feed, Fingerprint, Monitor, MonitorError, MonitorInfo, MonitorOptions};
 
 use crate::fake::{ProducerReport, spawn_producer};
-use crate::http::{EventStream, get, request};
+use test_support::http::{EventStream, get, request};
 
 /// A monitor on a free loopback port and a fake producer feeding it at 250 Hz.
 pub struct Running {

@@ -1,5 +1,6 @@
 //! A plain HTTP/1.1 client over a `TcpStream`, for the tests: one request per connection, and
-//! a reader of the server-sent-events stream that can leave in the middle.
+//! a reader of a server-sent-events stream (the monitor's `/events`) that can leave in the
+//! middle. Panics on what a test should not see (no connection, no status line).
 
 use std::io::{Read, Write};
 use std::net::{SocketAddr, TcpStream};
@@ -14,6 +15,7 @@ pub struct Response {
 }
 
 impl Response {
+    /// The value of header `name` (case-insensitive), if present.
     pub fn header(&self, name: &str) -> Option<&str> {
         self.headers.lines().find_map(|l| {
             let (k, v) = l.split_once(':')?;
@@ -56,6 +58,7 @@ pub fn request(addr: SocketAddr, method: &str, path: &str) -> Response {
     }
 }
 
+/// `GET path`.
 pub fn get(addr: SocketAddr, path: &str) -> Response {
     request(addr, "GET", path)
 }
@@ -80,6 +83,7 @@ pub struct EventStream {
 }
 
 impl EventStream {
+    /// Opens `GET /events` (read timeout 200 ms per read).
     pub fn open(addr: SocketAddr) -> Self {
         let mut stream =
             TcpStream::connect_timeout(&addr, Duration::from_secs(5)).expect("connect");

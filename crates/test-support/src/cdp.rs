@@ -10,6 +10,7 @@ use std::time::{Duration, Instant};
 use serde_json::{Value, json};
 use tungstenite::{Message, WebSocket};
 
+/// A headless chromium with one page attached over the DevTools protocol; closed on drop.
 pub struct Chromium {
     child: Child,
     ws: WebSocket<TcpStream>,
