@@ -153,3 +153,42 @@ pub fn check_distinct(
     }
     Ok(())
 }
+
+/// The live monitor's options (docs/monitor.md), shared by `serve` and `experiment`.
+#[derive(Args, Debug, Clone, Default)]
+pub struct MonitorArgs {
+    /// Serve the live monitor (status page, /metrics, /status; read-only) on this address;
+    /// without a value 127.0.0.1:8080 (port 0 picks a free port). Loopback only unless
+    /// --monitor-remote.
+    #[arg(
+        long,
+        value_name = "ADDR",
+        num_args = 0..=1,
+        default_missing_value = "127.0.0.1:8080"
+    )]
+    pub monitor: Option<std::net::SocketAddr>,
+    /// Allow the monitor to listen on an address other than loopback.
+    #[arg(long)]
+    pub monitor_remote: bool,
+    /// Send one JSON datagram per cycle to this address (PlotJuggler's UDP server, JSON).
+    #[arg(long, value_name = "ADDR")]
+    pub telemetry_udp: Option<std::net::SocketAddr>,
+}
+
+impl MonitorArgs {
+    /// Puts the options given over `base` (the settings file's `[monitor]`) and checks the
+    /// result (a non-loopback address needs --monitor-remote).
+    pub fn apply(&self, base: &mut rsi_server::settings::MonitorSettings) -> anyhow::Result<()> {
+        if let Some(m) = self.monitor {
+            base.listen = Some(m);
+        }
+        if self.monitor_remote {
+            base.allow_remote = true;
+        }
+        if let Some(t) = self.telemetry_udp {
+            base.telemetry_udp = Some(t);
+        }
+        base.check()
+            .map_err(|(field, problem)| anyhow::anyhow!("{field}: {problem}"))
+    }
+}

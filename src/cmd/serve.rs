@@ -40,22 +40,8 @@ pub struct ServeArgs {
     /// Print the shutdown summary as one JSON object.
     #[arg(long)]
     pub json: bool,
-    /// Serve the live monitor (status page, /metrics, /status; read-only) on this address;
-    /// without a value 127.0.0.1:8080 (port 0 picks a free port). Loopback only unless
-    /// --monitor-remote.
-    #[arg(
-        long,
-        value_name = "ADDR",
-        num_args = 0..=1,
-        default_missing_value = "127.0.0.1:8080"
-    )]
-    pub monitor: Option<std::net::SocketAddr>,
-    /// Allow the monitor to listen on an address other than loopback.
-    #[arg(long)]
-    pub monitor_remote: bool,
-    /// Send one JSON datagram per cycle to this address (PlotJuggler's UDP server, JSON).
-    #[arg(long, value_name = "ADDR")]
-    pub telemetry_udp: Option<std::net::SocketAddr>,
+    #[command(flatten)]
+    pub monitor: super::common::MonitorArgs,
     /// Read the settings, the Ethernet config and the plan, print the envelope, the POSCORR
     /// limits the plan needs and the warnings, and exit (0 when all is well) without binding.
     #[arg(long)]
@@ -90,19 +76,7 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<()> {
         settings.realtime.fifo_priority = 0;
         settings.realtime.lock_memory = false;
     }
-    if let Some(m) = args.monitor {
-        settings.monitor.listen = Some(m);
-    }
-    if args.monitor_remote {
-        settings.monitor.allow_remote = true;
-    }
-    if let Some(t) = args.telemetry_udp {
-        settings.monitor.telemetry_udp = Some(t);
-    }
-    settings
-        .monitor
-        .check()
-        .map_err(|(field, problem)| anyhow::anyhow!("{field}: {problem}"))?;
+    args.monitor.apply(&mut settings.monitor)?;
     if settings.plan.is_none() && settings.plan_watch_ms.is_some_and(|ms| ms > 0) {
         anyhow::bail!("plan_watch_ms needs a plan file (`plan` or --plan) to watch");
     }

@@ -7,7 +7,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::Context;
 use clap::{Args, ValueEnum};
-use experiment::{ExperimentOptions, run_experiment};
+use experiment::{ExperimentOptions, run_experiment_planned};
 use rsi_proto::engine::CorrectionMode;
 use rsi_proto::protocol::EthernetConfig;
 use rsi_server::record::WireRecorder;
@@ -381,6 +381,9 @@ pub struct ExperimentArgs {
     /// Print the summary as one JSON object (and nothing else on stdout).
     #[arg(long)]
     pub json: bool,
+    /// The live monitor of both runs, with the simulator's true deviation and force.
+    #[command(flatten)]
+    pub monitor: super::common::MonitorArgs,
 }
 
 pub fn experiment(args: ExperimentArgs) -> anyhow::Result<()> {
@@ -406,15 +409,49 @@ pub fn experiment(args: ExperimentArgs) -> anyhow::Result<()> {
         plan_style: Some(style),
     };
     let t0 = std::time::Instant::now();
+    let plans = experiment::experiment_plans(&opts)?;
+    let mut monitor_settings = rsi_server::settings::MonitorSettings::default();
+    args.monitor.apply(&mut monitor_settings)?;
+    let (mut taps, monitor) = match monitor_settings.options() {
+        Some(options) => {
+            let (taps, feed, truth) = experiment::MonitorTaps::new();
+            let mut info =
+                monitor::MonitorInfo::new("fsw-rsi experiment: compensated, then uncompensated")
+                    .with_plan("<the experiment's compensated plan>", &plans.0.plan)
+                    .simulated(true);
+            if let Some(p) = &args.cell.ethernet_config {
+                info = info.with_config(
+                    monitor::Fingerprint::of_file("ethernet config", p)
+                        .with_context(|| format!("cannot read {}", p.display()))?,
+                );
+            }
+            if let Some(p) = &args.cell.poses {
+                info = info.with_config(
+                    monitor::Fingerprint::of_file("seam poses", p)
+                        .with_context(|| format!("cannot read {}", p.display()))?,
+                );
+            }
+            let m = monitor::Monitor::start_with_truth(feed, truth, info, options)
+                .context("cannot start the monitor")?;
+            // On stderr: with --json, stdout is the summary alone.
+            eprintln!("fsw-rsi experiment: {}", m.startup_line());
+            (Some(taps), Some(m))
+        }
+        None => (None, None),
+    };
     let mut comp = progress_printer("compensated");
     let mut uncomp = progress_printer("uncompensated");
-    let report = run_experiment(&opts, |label, k, n| {
+    let report = run_experiment_planned(&opts, plans, taps.as_mut(), |label, k, n| {
         if label == "compensated" {
             comp(k, n)
         } else {
             uncomp(k, n)
         }
-    })?;
+    });
+    if let Some(m) = monitor {
+        m.stop();
+    }
+    let report = report?;
     if std::io::IsTerminal::is_terminal(&std::io::stderr()) {
         eprintln!();
     }

@@ -1,7 +1,8 @@
 //! The end-to-end tests of the `fsw-rsi` binary and the crates together, one test binary (one
 //! link on CI): `serve` over real UDP, the closed loop against the simulated cell, the
 //! controller's judgement, faults (network, controller and server restarts, plan swaps),
-//! hostile input to the serve process, recording and replay, the shipped configuration.
+//! hostile input to the serve process, recording and replay, the shipped configuration, the
+//! live monitor.
 
 mod faults_support;
 mod support;
@@ -12,6 +13,7 @@ mod faults_controller;
 mod faults_network;
 mod faults_server_restart;
 mod hostile_serve;
+mod monitor_live;
 mod record_replay;
 mod serve_controller;
 mod serve_loopback;

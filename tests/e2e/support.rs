@@ -34,6 +34,13 @@ impl Process {
     /// Starts `fsw-rsi ARGS` and waits (at most 30 s) for its `listening on ADDR` line on
     /// stderr; stderr is collected in the background.
     pub fn start(args: &[&str]) -> Self {
+        Self::start_until(args, "listening on ")
+    }
+
+    /// Starts `fsw-rsi ARGS` and waits (at most 30 s) for a line on stderr with `marker`
+    /// followed by an address (e.g. `listening on ` or [`MONITOR_MARKER`]); `addr` is that
+    /// address.
+    pub fn start_until(args: &[&str], marker: &'static str) -> Self {
         let mut child = Command::new(BIN)
             .args(args)
             .stdout(Stdio::piped())
@@ -48,9 +55,9 @@ impl Process {
             let mut sent = false;
             for line in BufReader::new(pipe).lines() {
                 let Ok(line) = line else { break };
-                if !sent && let Some(rest) = line.split("listening on ").nth(1) {
+                if !sent && let Some(rest) = line.split(marker).nth(1) {
                     let addr = rest
-                        .split([' ', ','])
+                        .split([' ', ',', '/'])
                         .next()
                         .and_then(|a| a.parse::<SocketAddr>().ok());
                     if let Some(addr) = addr {
@@ -78,6 +85,15 @@ impl Process {
             reader: Some(reader),
             addr,
         }
+    }
+
+    /// Where its live monitor listens, from the startup line (`monitor: http://ADDR/ ...`)
+    /// it printed on stderr before the line [`Process::start`] waits for.
+    pub fn monitor_addr(&self) -> SocketAddr {
+        let log = self.log();
+        log.lines()
+            .find_map(|l| monitor_addr_in(l))
+            .unwrap_or_else(|| panic!("no monitor startup line in: {log}"))
     }
 
     /// The process id (for signals).
@@ -146,6 +162,14 @@ impl Process {
         );
         e
     }
+}
+
+/// What the live monitor's startup line has before its address.
+pub const MONITOR_MARKER: &str = "monitor: http://";
+
+fn monitor_addr_in(line: &str) -> Option<SocketAddr> {
+    let rest = line.split(MONITOR_MARKER).nth(1)?;
+    rest.split('/').next()?.parse().ok()
 }
 
 /// A running `fsw-rsi serve --listen 127.0.0.1:0 --no-realtime`.

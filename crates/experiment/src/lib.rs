@@ -4,7 +4,6 @@
 
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use plan::{Plan, PlanOutcome};
@@ -12,7 +11,7 @@ use rsi_proto::CorrectionMode;
 use rsi_server::server::{RealtimeOptions, Server, ServerOptions, ServerSummary};
 use rsi_server::settings::ServeSettings;
 
-use sim_robot::udp::{NetCounters, Pace, run_udp};
+use sim_robot::udp::{NetCounters, Pace, run_udp_observed};
 use sim_robot::{CycleRecord, RunSummary, SimConfig, Simulation};
 
 pub mod plots;
@@ -76,6 +75,59 @@ pub fn run_closed_loop(
     reply_timeout: Option<std::time::Duration>,
     progress: impl FnMut(u64, u64),
 ) -> Result<ClosedLoopRun, ExperimentError> {
+    run_closed_loop_monitored(plan, settings, sim, pace, reply_timeout, progress, None)
+}
+
+/// The live monitor's two producer ends for the experiment (docs/monitor.md): the server
+/// loop publishes one record per reply into `server`, the simulated cell (on another thread)
+/// its ground truth per cycle into `truth`; the monitor reads both
+/// (`monitor::Monitor::start_with_truth`).
+#[derive(Debug)]
+pub struct MonitorTaps {
+    /// The server loop's end.
+    pub server: monitor::Publisher,
+    /// The simulated cell's end: records with the IPOC, the true deviation and the true force.
+    pub truth: monitor::Publisher,
+}
+
+impl MonitorTaps {
+    /// Both rings ([`monitor::DEFAULT_CAPACITY`] records each) and their readers' ends:
+    /// `(taps, server feed, truth feed)`.
+    pub fn new() -> (Self, monitor::Feed, monitor::Feed) {
+        let (server, server_feed) = monitor::channel(monitor::DEFAULT_CAPACITY);
+        let (truth, truth_feed) = monitor::channel(monitor::DEFAULT_CAPACITY);
+        (Self { server, truth }, server_feed, truth_feed)
+    }
+}
+
+/// The monitor's record of the simulator's ground truth at one cycle: the IPOC, the true
+/// deviation of the tool from the CAD seam (lateral, normal, along-track, mm) and the true
+/// axial force (N).
+pub fn truth_record(r: &CycleRecord) -> monitor::CycleRecord {
+    monitor::CycleRecord {
+        ipoc: r.ipoc,
+        true_deviation: Some(monitor::Deviation {
+            lateral_mm: r.lateral_mm,
+            normal_mm: r.normal_mm,
+            along_mm: r.along_track_mm,
+        }),
+        true_force_n: Some(r.force_n),
+        ..monitor::CycleRecord::default()
+    }
+}
+
+/// As [`run_closed_loop`], publishing into the live monitor when `taps` is given: the server
+/// loop into `taps.server` ([`Server::run_with_monitor`]), the cell's ground truth per cycle
+/// into `taps.truth`.
+pub fn run_closed_loop_monitored(
+    plan: &Plan,
+    settings: &ServeSettings,
+    sim: SimConfig,
+    pace: Pace,
+    reply_timeout: Option<std::time::Duration>,
+    progress: impl FnMut(u64, u64),
+    taps: Option<&mut MonitorTaps>,
+) -> Result<ClosedLoopRun, ExperimentError> {
     let core = settings.session_core(plan, sim.ethernet.clone())?;
     let options = ServerOptions {
         listen: SocketAddr::from(([127, 0, 0, 1], 0)),
@@ -90,27 +142,41 @@ pub fn run_closed_loop(
     let addr = server
         .local_addr()
         .map_err(rsi_server::server::ServerError::Receive)?;
-    let shutdown = Arc::new(AtomicBool::new(false));
-    let flag = shutdown.clone();
-    let handle = std::thread::Builder::new()
-        .name("rsi-server".into())
-        .spawn(move || server.run(&flag, |_, _, _, _| {}))
-        .map_err(|e| ExperimentError::Write {
-            path: "<thread>".into(),
-            error: e,
-        })?;
+    let shutdown = AtomicBool::new(false);
     let mut simulation = Simulation::new(sim)?;
-    let net = run_udp(
-        &mut simulation,
-        addr,
-        pace,
-        reply_timeout,
-        |_, _, _, _| {},
-        progress,
-        || false,
-    );
-    shutdown.store(true, Ordering::Relaxed);
-    let server = handle.join().map_err(|_| ExperimentError::Panicked)??;
+    let (mut server_tap, mut truth_tap) = match taps {
+        Some(t) => (Some(&mut t.server), Some(&mut t.truth)),
+        None => (None, None),
+    };
+    let (server, net) = std::thread::scope(|scope| {
+        let handle = std::thread::Builder::new()
+            .name("rsi-server".into())
+            .spawn_scoped(scope, || {
+                server.run_with_monitor(&shutdown, server_tap.as_deref_mut(), |_, _, _, _| {})
+            })
+            .map_err(|e| ExperimentError::Write {
+                path: "<thread>".into(),
+                error: e,
+            })?;
+        let net = run_udp_observed(
+            &mut simulation,
+            addr,
+            pace,
+            reply_timeout,
+            |_, _, _, _| {},
+            progress,
+            || false,
+            |r| {
+                if let Some(t) = truth_tap.as_deref_mut() {
+                    t.publish(&truth_record(r), &monitor::Counts::default());
+                }
+            },
+        );
+        shutdown.store(true, Ordering::Relaxed);
+        let server = handle.join().map_err(|_| ExperimentError::Panicked)?;
+        Ok::<_, ExperimentError>((server, net))
+    })?;
+    let server = server?;
     let net = net?;
     Ok(ClosedLoopRun {
         summary: simulation.summary(),
@@ -248,35 +314,57 @@ pub fn plans(
 /// Runs the experiment: both plans, one closed loop each. `progress(label, cycle, expected)`.
 pub fn run_experiment(
     opts: &ExperimentOptions,
-    mut progress: impl FnMut(&str, u64, u64),
+    progress: impl FnMut(&str, u64, u64),
 ) -> Result<ExperimentReport, ExperimentError> {
+    let plans = experiment_plans(opts)?;
+    run_experiment_planned(opts, plans, None, progress)
+}
+
+/// The experiment's plans (compensated, uncompensated), in the style of `opts` (by default
+/// [`PlanStyle::for_seam`]).
+pub fn experiment_plans(
+    opts: &ExperimentOptions,
+) -> Result<(PlanOutcome, PlanOutcome), ExperimentError> {
     let style = opts
         .plan_style
         .unwrap_or_else(|| PlanStyle::for_seam(&opts.sim.seam));
-    let (plan_c, plan_u) = plans(&opts.sim, style)?;
+    plans(&opts.sim, style)
+}
+
+/// Runs the experiment on plans already made ([`experiment_plans`]): the compensated run, then
+/// the uncompensated one, both publishing into the live monitor when `taps` is given (one
+/// session after the other: the cycle count starts again at the second).
+pub fn run_experiment_planned(
+    opts: &ExperimentOptions,
+    (plan_c, plan_u): (PlanOutcome, PlanOutcome),
+    mut taps: Option<&mut MonitorTaps>,
+    mut progress: impl FnMut(&str, u64, u64),
+) -> Result<ExperimentReport, ExperimentError> {
     let mut sim = opts.sim.clone();
     // The robot runs the plans' program (both plans have the same).
     sim.robot_program = Some(plan_c.plan.program.clone());
     sim.controller.mode = opts.mode;
     let mut settings = ServeSettings::default();
     settings.envelope.mode = opts.mode;
-    let compensated = run_closed_loop(
+    let compensated = run_closed_loop_monitored(
         &plan_c.plan,
         &settings,
         sim.clone(),
         opts.pace,
         opts.reply_timeout,
         |k, n| progress("compensated", k, n),
+        taps.as_deref_mut(),
     )?;
     let truth = sim.truth.clone();
     let compliance_error = sim.compliance_error;
-    let uncompensated = run_closed_loop(
+    let uncompensated = run_closed_loop_monitored(
         &plan_u.plan,
         &settings,
         sim,
         opts.pace,
         opts.reply_timeout,
         |k, n| progress("uncompensated", k, n),
+        taps,
     )?;
     Ok(ExperimentReport {
         plan_compensated: plan_c,

@@ -1,9 +1,10 @@
 //! The hostile inputs that need a socket (issue 6): oversized datagrams up to 64 KiB, a foreign
 //! address, a burst of 10,000 datagrams, over UDP on loopback to the server loop. The contents
 //! are checked on the session core in process (crates/rsi-proto/tests/proto/hostile.rs).
+//! And the loop with the live monitor on: no allocation per cycle on the server thread.
 
 use std::net::{SocketAddr, UdpSocket};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, OnceLock};
 use std::time::Duration;
 
@@ -12,7 +13,10 @@ use rsi_proto::engine::EngineConfig;
 use rsi_proto::protocol::{EthernetConfig, Root};
 use rsi_proto::session::{CoreConfig, RsiCore};
 use rsi_proto::{ControllerFilter, PeerPolicy, Timestamp};
-use rsi_server::server::{RealtimeOptions, Server, ServerOptions, ServerSummary};
+use rsi_server::server::{Direction, RealtimeOptions, Server, ServerOptions, ServerSummary};
+
+#[global_allocator]
+static ALLOC: test_support::CountingAllocator = test_support::CountingAllocator;
 
 fn paper_plan() -> &'static plan::Plan {
     static P: OnceLock<plan::Plan> = OnceLock::new();
@@ -63,11 +67,21 @@ struct Running {
 }
 
 fn serve(controller: ControllerFilter) -> Running {
+    let server = bind(controller);
+    let addr = server.local_addr().unwrap();
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    let thread = std::thread::spawn(move || server.run(&flag, |_, _, _, _| {}).unwrap());
+    Running { addr, stop, thread }
+}
+
+/// A server on a free loopback port, no real-time settings.
+fn bind(controller: ControllerFilter) -> Server {
     let core = new_core().with_policy(PeerPolicy {
         controller,
         session_timeout: Duration::from_millis(500),
     });
-    let server = Server::bind(
+    Server::bind(
         core,
         ServerOptions {
             listen: "127.0.0.1:0".parse().unwrap(),
@@ -79,12 +93,7 @@ fn serve(controller: ControllerFilter) -> Running {
             ..ServerOptions::default()
         },
     )
-    .unwrap();
-    let addr = server.local_addr().unwrap();
-    let stop = Arc::new(AtomicBool::new(false));
-    let flag = stop.clone();
-    let thread = std::thread::spawn(move || server.run(&flag, |_, _, _, _| {}).unwrap());
-    Running { addr, stop, thread }
+    .unwrap()
 }
 
 impl Running {
@@ -284,5 +293,86 @@ fn a_burst_of_ten_thousand_datagrams_in_a_second() {
         summary.engine.sessions,
         1 + summary.engine.restarts,
         "{summary}"
+    );
+}
+
+/// With the live monitor on (serving a stream client and scraped for /metrics), the server
+/// thread makes no allocation per cycle: its own allocations (a per-thread count, read on the
+/// thread from the loop's datagram callback) do not change from the 200th reply to the last
+/// of 2,000, and every reply is published.
+#[test]
+fn the_server_thread_allocates_nothing_per_cycle_with_the_monitor_on() {
+    const WARM_UP: u64 = 200;
+    const CYCLES: u64 = 2_000;
+    assert!(
+        test_support::installed(),
+        "the counting allocator is installed"
+    );
+    let (mut publisher, feed) = monitor::channel(monitor::DEFAULT_CAPACITY);
+    let mon = monitor::Monitor::start(
+        feed.clone(),
+        monitor::MonitorInfo::new("allocation test").with_plan("paper", paper_plan()),
+        monitor::MonitorOptions {
+            listen: Some("127.0.0.1:0".parse().unwrap()),
+            ..monitor::MonitorOptions::default()
+        },
+    )
+    .unwrap();
+    let http = mon.local_addr().unwrap();
+    let server = bind(ControllerFilter::Any);
+    let addr = server.local_addr().unwrap();
+    let stop = Arc::new(AtomicBool::new(false));
+    // Allocations of the server thread at the warm-up's last reply and at the latest reply.
+    let marks = Arc::new([AtomicU64::new(0), AtomicU64::new(0)]);
+    let thread = {
+        let (stop, marks) = (stop.clone(), marks.clone());
+        std::thread::spawn(move || {
+            let mut replies = 0u64;
+            let summary = server.run_with_monitor(&*stop, Some(&mut publisher), |dir, _, _, _| {
+                if dir == Direction::ToController {
+                    replies += 1;
+                    let n = test_support::thread_allocations();
+                    if replies == WARM_UP {
+                        marks[0].store(n, Ordering::Relaxed);
+                    }
+                    marks[1].store(n, Ordering::Relaxed);
+                }
+            });
+            (summary.unwrap(), publisher.published())
+        })
+    };
+    let mut stream = test_support::http::EventStream::open(http);
+    let controller = socket();
+    let mut buf = vec![0u8; 65_536];
+    for k in 0..CYCLES {
+        // Along the paper's path (x from 1522.5 to 777.2 mm).
+        let t = telegram(IPOC0 + STEP * k, 1500.0 - 0.3 * k as f64);
+        controller.send_to(&t, addr).unwrap();
+        controller.recv_from(&mut buf).expect("a reply");
+        if k % 250 == 0 {
+            assert_eq!(test_support::http::get(http, "/metrics").status, 200);
+        }
+    }
+    assert!(
+        !stream.samples(2, Duration::from_secs(5)).is_empty(),
+        "the stream client got samples"
+    );
+    stop.store(true, Ordering::Relaxed);
+    let (summary, published) = thread.join().unwrap();
+    mon.stop();
+    assert_eq!(summary.replied, CYCLES);
+    assert_eq!(published, CYCLES, "every reply published");
+    assert_eq!(feed.published(), CYCLES);
+    let (warm, end) = (
+        marks[0].load(Ordering::Relaxed),
+        marks[1].load(Ordering::Relaxed),
+    );
+    assert!(warm > 0, "the count was read on the server thread");
+    assert_eq!(
+        end - warm,
+        0,
+        "the server thread allocated {} times in {} cycles",
+        end - warm,
+        CYCLES - WARM_UP
     );
 }

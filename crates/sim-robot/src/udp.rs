@@ -4,7 +4,7 @@
 use std::net::{SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};
 
-use crate::sim::{SimError, Simulation};
+use crate::sim::{CycleRecord, SimError, Simulation};
 
 /// How cycles are paced.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -47,9 +47,35 @@ pub fn run_udp(
     server: SocketAddr,
     pace: Pace,
     reply_timeout: Option<Duration>,
+    on_datagram: impl FnMut(bool, SocketAddr, &[u8], Instant),
+    progress: impl FnMut(u64, u64),
+    should_stop: impl Fn() -> bool,
+) -> Result<NetCounters, NetError> {
+    run_udp_observed(
+        sim,
+        server,
+        pace,
+        reply_timeout,
+        on_datagram,
+        progress,
+        should_stop,
+        |_| {},
+    )
+}
+
+/// As [`run_udp`], with `on_cycle` called with each cycle's record (the ground truth: the
+/// true deviation and force) as soon as the cell has advanced, on the calling thread (for a
+/// live monitor).
+#[allow(clippy::too_many_arguments)]
+pub fn run_udp_observed(
+    sim: &mut Simulation,
+    server: SocketAddr,
+    pace: Pace,
+    reply_timeout: Option<Duration>,
     mut on_datagram: impl FnMut(bool, SocketAddr, &[u8], Instant),
     mut progress: impl FnMut(u64, u64),
     should_stop: impl Fn() -> bool,
+    mut on_cycle: impl FnMut(&CycleRecord),
 ) -> Result<NetCounters, NetError> {
     let bind: SocketAddr = if server.is_ipv4() {
         "0.0.0.0:0".parse().expect("literal address")
@@ -124,7 +150,13 @@ pub fn run_udp(
                 Err(e) => return Err(e.into()),
             }
         }
+        let recorded = sim.records().len();
         sim.apply_reply(reply_len.map(|n| &buf[..n]))?;
+        if sim.records().len() > recorded
+            && let Some(r) = sim.records().last()
+        {
+            on_cycle(r);
+        }
         k += 1;
         if k.is_multiple_of(500) {
             progress(k, expected);
