@@ -419,12 +419,15 @@ pub fn experiment(args: ExperimentArgs) -> anyhow::Result<()> {
                 monitor::MonitorInfo::new("fsw-rsi experiment: compensated, then uncompensated")
                     .with_plan("<the experiment's compensated plan>", &plans.0.plan)
                     .simulated(true);
-            if let Some(p) = &args.cell.ethernet_config {
-                info = info.with_config(
-                    monitor::Fingerprint::of_file("ethernet config", p)
-                        .with_context(|| format!("cannot read {}", p.display()))?,
-                );
-            }
+            info = info.with_config(match &args.cell.ethernet_config {
+                Some(p) => monitor::Fingerprint::of_file("ethernet config", p)
+                    .with_context(|| format!("cannot read {}", p.display()))?,
+                None => monitor::Fingerprint::of_bytes(
+                    "ethernet config",
+                    "<embedded default>",
+                    rsi_proto::protocol::DEFAULT_ETHERNET_CONFIG_XML.as_bytes(),
+                ),
+            });
             if let Some(p) = &args.cell.poses {
                 info = info.with_config(
                     monitor::Fingerprint::of_file("seam poses", p)

@@ -91,3 +91,97 @@ fn the_systemd_unit_runs_serve_and_leaves_time_for_the_ramp_out() {
     let stop_s: f64 = value("TimeoutStopSec").parse().unwrap();
     assert!(stop_s > grace_s, "TimeoutStopSec {stop_s} s <= {grace_s} s");
 }
+
+/// Runs `fsw-rsi serve --check ARGS`.
+fn check(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(crate::support::BIN)
+        .args(["serve", "--check"])
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+/// `serve --check` on the shipped settings: the envelope and the POSCORR limits, exit 0, and
+/// no socket bound (the listen and monitor addresses are held by this test).
+#[test]
+fn serve_check_prints_the_envelope_and_the_poscorr_limits_without_binding() {
+    let udp = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let tcp = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let listen = udp.local_addr().unwrap().to_string();
+    let monitor = tcp.local_addr().unwrap().to_string();
+    let config = format!("{ROOT}/config/rsi-server.toml");
+    let out = check(&[
+        "--config",
+        &config,
+        "--listen",
+        &listen,
+        "--monitor",
+        &monitor,
+    ]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for want in [
+        "envelope: mode absolute, ramp in 250 cycles, ramp out 250 cycles",
+        "Z  ±43.771 / 0.100 mm",
+        "X  not corrected",
+        "POSCORR limits the plan needs",
+        "POSCORRMON MaxTrans",
+        &format!("monitor: http://{monitor}/"),
+        "controller = \"any\"",
+    ] {
+        assert!(stdout.contains(want), "no `{want}` in:\n{stdout}");
+    }
+    assert_eq!(stdout.lines().last(), Some("ok"), "{stdout}");
+
+    // The same as JSON: the envelope's total limits (the engine's) and the POSCORR limits
+    // (plan::krl's, sampled more finely) agree with the default margins, 1 mm and 0.1 degree.
+    let out = check(&["--config", &config, "--json"]);
+    assert!(out.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    assert_eq!(v["ok"], true);
+    assert_eq!(v["envelope"]["mode"], "absolute");
+    for axis in ["x", "y", "z", "a", "b", "c"] {
+        let total = v["envelope"]["limits"][axis]["total"].as_f64().unwrap();
+        let poscorr = v["poscorr"]["limits"][axis].as_f64().unwrap();
+        assert!(
+            (total - poscorr).abs() < 1e-3,
+            "{axis}: {total} vs {poscorr}"
+        );
+    }
+    assert!(v["poscorr"]["limits"]["z"].as_f64().unwrap() > 40.0, "{v}");
+}
+
+#[test]
+fn serve_check_warns_of_an_envelope_beyond_poscorr_and_fails_on_a_bad_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let wide = dir.path().join("wide.toml");
+    std::fs::write(&wide, "[envelope]\nmargin_mm = 2.0\n").unwrap();
+    let out = check(&["--config", wide.to_str().unwrap()]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "a warning is not an error: {stdout}");
+    assert!(
+        stdout.contains("envelope z total ±44.771 mm exceeds the POSCORR limit ±43.771 mm"),
+        "{stdout}"
+    );
+
+    let remote = dir.path().join("remote.toml");
+    std::fs::write(&remote, "[monitor]\nlisten = \"0.0.0.0:8080\"\n").unwrap();
+    let out = check(&["--config", remote.to_str().unwrap()]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        stderr.contains("remote.toml") && stderr.contains("monitor.listen"),
+        "{stderr}"
+    );
+
+    let missing = dir.path().join("no-plan.toml");
+    std::fs::write(&missing, "plan = \"absent.json\"\n").unwrap();
+    let out = check(&["--config", missing.to_str().unwrap()]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(stderr.contains("absent.json"), "{stderr}");
+}
