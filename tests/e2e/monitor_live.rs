@@ -188,39 +188,6 @@ fn serve_monitor_metrics_grow_status_matches_the_plan_and_a_hundred_clients_come
     assert_eq!(v["monitor"]["missed"], 0, "{v}");
 }
 
-/// The JavaScript value of the page's cycle counter, as a number (null while it shows none).
-const CYCLES: &str = "(() => { const e = document.getElementById('cycles'); \
-                      const t = e ? e.textContent : ''; \
-                      return /^[0-9]+$/.test(t) ? Number(t) : null; })()";
-
-fn wait_in_page(page: &mut Chromium, expr: &str, what: &str) -> Value {
-    wait_until(what, Duration::from_secs(30), || {
-        let v = page.eval(expr);
-        (v != Value::Null && v != false).then_some(v)
-    })
-}
-
-/// The cycle count and the IPOC the page shows change while the session runs.
-fn live_values_change(page: &mut Chromium) {
-    let first = wait_in_page(page, CYCLES, "a cycle count")
-        .as_u64()
-        .unwrap();
-    wait_in_page(
-        page,
-        "document.getElementById('conn').textContent === 'live'",
-        "the stream connected",
-    );
-    let ipoc1 = page.eval("document.getElementById('ipoc').textContent");
-    std::thread::sleep(Duration::from_millis(800));
-    let second = page.eval(CYCLES).as_u64().expect("a cycle count");
-    let ipoc2 = page.eval("document.getElementById('ipoc').textContent");
-    assert!(
-        second > first,
-        "the cycle count on the page went from {first} to {second}"
-    );
-    assert_ne!(ipoc1, ipoc2, "the IPOC on the page changed");
-}
-
 #[test]
 fn serve_monitor_page_in_headless_chromium_shows_live_values() {
     if !test_support::require_tools(
@@ -237,7 +204,7 @@ fn serve_monitor_page_in_headless_chromium_shows_live_values() {
         (cycles_total(mon) > 0.0).then_some(())
     });
     let mut page = Chromium::launch(&format!("http://{mon}/"), 1400, 1250);
-    live_values_change(&mut page);
+    page.assert_monitor_values_change();
     assert_eq!(page.eval("state.plan.axes.join(',')"), "y,z,b");
     let sha = page.eval("document.querySelector('#files td.sha').textContent");
     assert_eq!(sha, plan::paper_plan().sha256());
@@ -319,16 +286,14 @@ fn experiment_monitor_page_in_headless_chromium_draws_the_deviation() {
     );
     let mon = exp.addr;
     let mut page = Chromium::launch(&format!("http://{mon}/"), 1400, 1250);
-    live_values_change(&mut page);
-    wait_in_page(
-        &mut page,
+    page.assert_monitor_values_change();
+    page.wait_for(
         "state.sawTruth === true && state.dev.lateral.length > 3",
         "the simulator's deviation",
     );
     if let Some(path) = screenshot {
         // Most of the compensated run, so that the plots show the live points along the plan.
-        wait_in_page(
-            &mut page,
+        page.wait_for(
             "Number(document.getElementById('u').textContent) > 0.8",
             "u past 0.8",
         );

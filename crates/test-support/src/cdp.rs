@@ -113,6 +113,42 @@ impl Chromium {
         r["result"]["value"].clone()
     }
 
+    /// Evaluates `expr` every 100 ms until it is neither `null` nor `false` (at most 30 s:
+    /// then it panics naming `what`); that value.
+    pub fn wait_for(&mut self, expr: &str, what: &str) -> Value {
+        let deadline = Instant::now() + Duration::from_secs(30);
+        loop {
+            let v = self.eval(expr);
+            if v != Value::Null && v != false {
+                return v;
+            }
+            assert!(Instant::now() < deadline, "the page never showed {what}");
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    }
+
+    /// On the monitor's status page (crates/monitor): the stream connects, and the cycle count
+    /// and the IPOC shown change within 0.8 s (a producer must be publishing).
+    pub fn assert_monitor_values_change(&mut self) {
+        const CYCLES: &str = "(() => { const e = document.getElementById('cycles'); \
+                              const t = e ? e.textContent : ''; \
+                              return /^[0-9]+$/.test(t) ? Number(t) : null; })()";
+        let first = self.wait_for(CYCLES, "a cycle count").as_u64();
+        self.wait_for(
+            "document.getElementById('conn').textContent === 'live'",
+            "the stream connected",
+        );
+        let ipoc1 = self.eval("document.getElementById('ipoc').textContent");
+        std::thread::sleep(Duration::from_millis(800));
+        let second = self.eval(CYCLES).as_u64();
+        let ipoc2 = self.eval("document.getElementById('ipoc').textContent");
+        assert!(
+            second > first,
+            "the cycle count on the page went from {first:?} to {second:?}"
+        );
+        assert_ne!(ipoc1, ipoc2, "the IPOC on the page changed");
+    }
+
     /// A PNG of the page.
     pub fn screenshot(&mut self) -> Vec<u8> {
         let r = self.call(

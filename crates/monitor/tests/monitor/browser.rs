@@ -4,28 +4,10 @@
 //! With `FSW_MONITOR_SCREENSHOT=PATH` the test also writes a screenshot of the page there
 //! (docs/monitor.png is made so).
 
-use std::time::{Duration, Instant};
-
 use monitor::MonitorOptions;
 
 use crate::server::Running;
 use test_support::cdp::Chromium;
-
-fn wait_for(c: &mut Chromium, expr: &str, what: &str) -> serde_json::Value {
-    let deadline = Instant::now() + Duration::from_secs(30);
-    loop {
-        let v = c.eval(expr);
-        if v != serde_json::Value::Null && v != false {
-            return v;
-        }
-        assert!(Instant::now() < deadline, "the page never showed {what}");
-        std::thread::sleep(Duration::from_millis(100));
-    }
-}
-
-const CYCLES: &str = "(() => { const e = document.getElementById('cycles'); \
-                      const t = e ? e.textContent : ''; \
-                      return /^[0-9]+$/.test(t) ? Number(t) : null; })()";
 
 /// Pixels of the live points' blue (#1570ef) on a correction plot.
 const BLUE_PIXELS: &str = "(() => { const c = document.getElementById('corr-y'); \
@@ -47,33 +29,13 @@ fn the_page_loads_in_headless_chromium_and_its_live_values_change() {
     run.wait_for_records(5);
     let url = format!("http://{}/", run.addr);
     let mut page = Chromium::launch(&url, 1400, 1250);
-    let first = wait_for(&mut page, CYCLES, "a cycle count")
-        .as_u64()
-        .unwrap();
-    wait_for(
-        &mut page,
-        "document.getElementById('conn').textContent === 'live'",
-        "the stream connected",
-    );
-    let ipoc1 = page.eval("document.getElementById('ipoc').textContent");
-    std::thread::sleep(Duration::from_millis(800));
-    let second = page.eval(CYCLES).as_u64().expect("a cycle count");
-    let ipoc2 = page.eval("document.getElementById('ipoc').textContent");
-    assert!(
-        second > first,
-        "the cycle count on the page went from {first} to {second}"
-    );
-    assert_ne!(ipoc1, ipoc2, "the IPOC on the page changed");
+    page.assert_monitor_values_change();
     // The plan loaded and the plots are drawn with live points.
     assert_eq!(
         page.eval("state.plan.axes.join(',')"),
         serde_json::json!("y,z,b")
     );
-    wait_for(
-        &mut page,
-        &format!("{BLUE_PIXELS} > 20"),
-        "live points drawn",
-    );
+    page.wait_for(&format!("{BLUE_PIXELS} > 20"), "live points drawn");
     let state = page.eval("document.getElementById('state').textContent");
     assert!(
         state == "correcting" || state == "ramping in",
