@@ -4,6 +4,10 @@
 //!
 //! Run: `cargo bench -p rsi-server --bench loopback` (prints a table; `-- --samples N` to change
 //! the number of samples per case, default 3000).
+//!
+//! A second table (issue 16): the live monitor's cost to the loop. Two identical `serve` loops on
+//! CPU 0, one publishing into the monitor while a stream client and, when chromium is installed,
+//! the status page in headless chromium are attached, interleaved the same way.
 
 use std::net::{SocketAddr, UdpSocket};
 use std::sync::Arc;
@@ -148,6 +152,153 @@ fn measure(
     (stats(&he, lost_e), stats(&hs, lost_s))
 }
 
+/// Two identical `serve` loops pinned to CPU 0, the second publishing into a live monitor
+/// that serves a stream client (and the page in headless chromium when installed). The
+/// monitor's runtime is started by the caller's thread, before it pins itself.
+struct MonitorCase {
+    plain: SocketAddr,
+    monitored: SocketAddr,
+    monitor: monitor::Monitor,
+    browser: Option<test_support::cdp::Chromium>,
+}
+
+fn spawn_monitor_case(stop: Arc<AtomicBool>) -> MonitorCase {
+    let mut settings = rsi_server::settings::ServeSettings::default();
+    settings.session_timeout_ms = 3_600_000;
+    let (publisher, feed) = monitor::channel(monitor::DEFAULT_CAPACITY);
+    let session = settings.load_session().unwrap();
+    let info = monitor::MonitorInfo::new("loopback bench").with_plan("paper", &session.plan);
+    let monitor = monitor::Monitor::start(
+        feed,
+        info,
+        monitor::MonitorOptions {
+            listen: Some("127.0.0.1:0".parse().unwrap()),
+            ..monitor::MonitorOptions::default()
+        },
+    )
+    .unwrap();
+    let http = monitor.local_addr().unwrap();
+    let mut addrs = Vec::new();
+    for mut publisher in [None, Some(publisher)] {
+        let server = Server::bind(
+            settings.load_session().unwrap().core,
+            ServerOptions {
+                listen: "127.0.0.1:0".parse().unwrap(),
+                ..ServerOptions::default()
+            },
+        )
+        .unwrap();
+        addrs.push(server.local_addr().unwrap());
+        let stop = stop.clone();
+        std::thread::spawn(move || {
+            realtime(Some(0), MONITOR_CASE_FIFO);
+            let _ = server.run_with_monitor(&stop, publisher.as_mut(), |_, _, _, _| {});
+        });
+    }
+    // A stream client that reads and drops every sample until the monitor stops.
+    std::thread::spawn(move || {
+        let mut events = test_support::http::EventStream::open(http);
+        while !events.ends_within(Duration::from_millis(200)) {}
+    });
+    let browser = std::process::Command::new("chromium")
+        .arg("--version")
+        .output()
+        .is_ok()
+        .then(|| {
+            let mut page =
+                test_support::cdp::Chromium::launch(&format!("http://{http}/"), 1400, 1250);
+            page.wait_for(
+                "(() => { const e = document.getElementById('conn'); \
+                 return e !== null && e.textContent === 'live'; })()",
+                "the page's stream connected",
+            );
+            page
+        });
+    MonitorCase {
+        plain: addrs[0],
+        monitored: addrs[1],
+        monitor,
+        browser,
+    }
+}
+
+/// SCHED_FIFO priority of both loops and the client in the monitor table, as `serve` runs:
+/// the monitor's runtime threads, on the normal scheduler, then cannot delay the loop, and the
+/// machine's other load (this 2-core machine is shared) does not decide the p99.
+const MONITOR_CASE_FIFO: i32 = 80;
+
+/// Pins the calling thread (when `cpu` is given) and sets its scheduler: SCHED_FIFO at
+/// `fifo` (0: the normal scheduler).
+fn realtime(cpu: Option<usize>, fifo: i32) {
+    for w in apply_realtime(&RealtimeOptions {
+        fifo_priority: fifo,
+        lock_memory: false,
+        cpu,
+    }) {
+        eprintln!("warning: {w}");
+    }
+    if fifo == 0 {
+        let param = libc::sched_param { sched_priority: 0 };
+        // SAFETY: pid 0 is the calling thread; param is a valid sched_param.
+        unsafe { libc::sched_setscheduler(0, libc::SCHED_OTHER, &param) };
+    }
+}
+
+/// The monitor table: plain serve against serve with the monitor on, interleaved, the client
+/// on SCHED_FIFO for this table only.
+fn measure_monitor(case: MonitorCase, sock: &UdpSocket, samples: usize, ipoc: &mut u64) {
+    realtime(None, MONITOR_CASE_FIFO);
+    measure(sock, case.plain, case.monitored, 200, None, ipoc);
+    println!(
+        "the live monitor's cost, µs (both loops on CPU 0, client on CPU 1, all three SCHED_FIFO {MONITOR_CASE_FIFO}, {samples} samples each, interleaved; attached: a stream client{})",
+        if case.browser.is_some() {
+            " and the page in headless chromium"
+        } else {
+            " (chromium not installed: no browser)"
+        }
+    );
+    println!(
+        "{:<28} {:>26} {:>26} {:>16}",
+        "case", "monitor off med/p99/p99.9/max", "monitor on med/p99/p99.9/max", "ratio med/p99"
+    );
+    for (name, pacing) in [
+        ("back to back", None),
+        ("4 ms pacing", Some(Duration::from_millis(4))),
+    ] {
+        let n = if pacing.is_some() {
+            samples.min(1500)
+        } else {
+            samples
+        };
+        let (off, on) = measure(sock, case.plain, case.monitored, n, pacing, ipoc);
+        println!(
+            "{:<28} {:>6.1}/{:>6.1}/{:>6.1}/{:>7.1} {:>6.1}/{:>6.1}/{:>6.1}/{:>7.1} {:>7.2}/{:>6.2}{}",
+            name,
+            off.median,
+            off.p99,
+            off.p999,
+            off.max,
+            on.median,
+            on.p99,
+            on.p999,
+            on.max,
+            on.median / off.median,
+            on.p99 / off.p99,
+            if off.lost + on.lost > 0 {
+                format!("  lost: off {} on {}", off.lost, on.lost)
+            } else {
+                String::new()
+            }
+        );
+    }
+    // Ended before the other table, which they would disturb; the client back on the normal
+    // scheduler, as the other table measures it.
+    realtime(None, 0);
+    drop(case.browser);
+    case.monitor.stop();
+    println!();
+}
+
 fn main() {
     let mut samples = 3000usize;
     let args: Vec<String> = std::env::args().collect();
@@ -163,12 +314,15 @@ fn main() {
     let stop = Arc::new(AtomicBool::new(false));
     let echo = spawn_echo(stop.clone());
     let serve = spawn_serve(stop.clone());
+    // Before this thread pins itself: the monitor's runtime threads are not pinned.
+    let monitor_case = spawn_monitor_case(stop.clone());
     pin(1);
     // One client socket for the whole run: the server locks its session to the first address.
     let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
     sock.set_read_timeout(Some(Duration::from_millis(200)))
         .unwrap();
     let mut ipoc = 3_312_758u64;
+    measure_monitor(monitor_case, &sock, samples, &mut ipoc);
     // Warm up both paths.
     measure(&sock, echo, serve, 200, None, &mut ipoc);
     println!(
