@@ -92,7 +92,7 @@ impl Process {
     pub fn monitor_addr(&self) -> SocketAddr {
         let log = self.log();
         log.lines()
-            .find_map(|l| monitor_addr_in(l))
+            .find_map(monitor_addr_in)
             .unwrap_or_else(|| panic!("no monitor startup line in: {log}"))
     }
 

@@ -144,7 +144,7 @@ pub fn run_closed_loop_monitored(
         .map_err(rsi_server::server::ServerError::Receive)?;
     let shutdown = AtomicBool::new(false);
     let mut simulation = Simulation::new(sim)?;
-    let (mut server_tap, mut truth_tap) = match taps {
+    let (server_tap, mut truth_tap) = match taps {
         Some(t) => (Some(&mut t.server), Some(&mut t.truth)),
         None => (None, None),
     };
@@ -152,7 +152,7 @@ pub fn run_closed_loop_monitored(
         let handle = std::thread::Builder::new()
             .name("rsi-server".into())
             .spawn_scoped(scope, || {
-                server.run_with_monitor(&shutdown, server_tap.as_deref_mut(), |_, _, _, _| {})
+                server.run_with_monitor(&shutdown, server_tap, |_, _, _, _| {})
             })
             .map_err(|e| ExperimentError::Write {
                 path: "<thread>".into(),

@@ -163,8 +163,10 @@ struct MonitorCase {
 }
 
 fn spawn_monitor_case(stop: Arc<AtomicBool>) -> MonitorCase {
-    let mut settings = rsi_server::settings::ServeSettings::default();
-    settings.session_timeout_ms = 3_600_000;
+    let settings = rsi_server::settings::ServeSettings {
+        session_timeout_ms: 3_600_000,
+        ..Default::default()
+    };
     let (publisher, feed) = monitor::channel(monitor::DEFAULT_CAPACITY);
     let session = settings.load_session().unwrap();
     let info = monitor::MonitorInfo::new("loopback bench").with_plan("paper", &session.plan);
