@@ -3,7 +3,7 @@
 //! controller's judgement, faults (network, controller and server restarts, plan swaps),
 //! hostile input to the serve process, recording and replay, the shipped configuration, the
 //! stiffness identification (`sim-measure`, `identify`, `experiment --robot`), on-line
-//! compensation, the commands' exit status when their work failed.
+//! compensation, the commands' exit status when their work failed, the live monitor.
 
 mod faults_support;
 mod support;
@@ -16,6 +16,7 @@ mod faults_network;
 mod faults_server_restart;
 mod hostile_serve;
 mod identify_cli;
+mod monitor_live;
 mod online;
 mod record_replay;
 mod serve_controller;
