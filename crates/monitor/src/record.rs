@@ -115,7 +115,8 @@ pub struct CycleRecord {
     /// The distance from the reported position to the plan's path (the projection residual),
     /// mm, where the loop computes it.
     pub residual_mm: Option<f64>,
-    /// The measured axial force, N, where the telegram carries it.
+    /// The measured force, N: the magnitude of on-line compensation's filtered wrench, where
+    /// the telegram carries the force sensor and on-line compensation is on.
     pub force_n: Option<f64>,
     /// The controller's `Delay` count (late replies it counted), where the telegram carries it.
     pub delay: Option<u64>,

@@ -684,6 +684,10 @@ impl Server {
         record.position = input.position.unwrap_or([f64::NAN; 3]);
         record.residual_mm = input.position.map(|_| output.path.residual_mm);
         record.delay = input.delay;
+        // On-line compensation's filtered wrench (the force sensor in the telegram).
+        record.force_n = output
+            .measured_wrench
+            .map(|w| (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]).sqrt());
         record.turnaround_ns = turnaround_ns;
         record
     }
