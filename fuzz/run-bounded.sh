@@ -24,14 +24,14 @@ fi
 if [[ $# -gt 0 ]]; then
     targets=("$@")
 else
-    targets=(rob_parse ethernet_config plan_file capture_file state_file)
+    targets=(rob_parse rob_fast_parse ethernet_config plan_file capture_file state_file)
 fi
 
 # Per-target input size limits: a datagram is at most 64 KiB; files are kept small enough
 # for libFuzzer to explore.
 max_len() {
     case "$1" in
-        rob_parse) echo 65536 ;;
+        rob_parse | rob_fast_parse) echo 65536 ;;
         ethernet_config) echo 16384 ;;
         plan_file) echo 16384 ;;
         capture_file) echo 16384 ;;
@@ -59,7 +59,7 @@ for t in "${targets[@]}"; do
     echo "== fuzzing $t for ${secs}s"
     log="$scratch/$t.log"
     dict=()
-    if [[ "$t" == rob_parse || "$t" == ethernet_config ]]; then
+    if [[ "$t" == rob_parse || "$t" == rob_fast_parse || "$t" == ethernet_config ]]; then
         dict=(-dict=rsi.dict)
     fi
     set +e

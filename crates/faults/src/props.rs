@@ -11,6 +11,10 @@
 //!   datagram between good telegrams answers within the envelope (finite, within the total
 //!   limit, within the per-cycle limit of the previous answer), and a datagram it does not
 //!   answer leaves the session exactly as it was;
+//! - [`rob_fast_parse`]: the single-pass scanner of `Layout::parse` against the general
+//!   tokenizer (several real layouts, both roots): `parse` gives the general tokenizer's
+//!   telegram or error and values, and whatever the scanner reads alone, the general tokenizer
+//!   reads the same way;
 //! - [`ethernet_config`]: the `RSI_EthernetConfig.xml` reader never panics; an error names
 //!   the source and a line inside the text; a config that reads gives layouts whose
 //!   telegrams round-trip (the reader has no writer: the layouts are its output);
@@ -343,6 +347,27 @@ pub fn rob_datagram(bytes: &[u8]) -> Result<(), String> {
             ));
         }
         _ => {}
+    }
+    Ok(())
+}
+
+/// The single-pass scanner against the general tokenizer on `bytes`, with the SEND and
+/// RECEIVE layouts of every config of the fixture, each with both roots
+/// (`rsi_proto::protocol::roundtrip::scanner_matches_general`).
+pub fn rob_fast_parse(bytes: &[u8]) -> Result<(), String> {
+    for config in &fixture().configs {
+        for layout in [config.send_layout(), config.receive_layout()] {
+            for root in [Root::Rob, Root::Sen] {
+                roundtrip::scanner_matches_general(layout, root, bytes).map_err(|e| {
+                    format!(
+                        "{} {:?} <{}>: {e}",
+                        config.source_name(),
+                        layout.section(),
+                        root.name()
+                    )
+                })?;
+            }
+        }
     }
     Ok(())
 }

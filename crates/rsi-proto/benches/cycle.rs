@@ -1,19 +1,28 @@
-//! Per-cycle cost of the server's work: parse the real 540-byte KR C5 telegram, evaluate the
-//! plan inside the envelope, write the <Sen> reply (target: at most 2 µs median).
+//! Per-cycle cost of the server's work: `RsiCore::handle` on the real 540-byte KR C5 telegram
+//! (parse with the default layout, evaluate the plan inside the envelope, write the <Sen>
+//! reply; target: at most 1 µs median), with baselines in the same run: a plain quick-xml pull
+//! over the same telegram (events only; with attributes and f64 values) and a
+//! `write!("{:.4}")` reply.
+//!
+//! Criterion measures the cycle; then the cycle and the baselines are timed interleaved (round
+//! after round, the same load for all) and a table of medians with ratios is printed.
+//!
+//! Run: `cargo bench -p rsi-proto --bench cycle`.
 
-use criterion::{Criterion, criterion_group, criterion_main};
+mod common;
+
+use common::REAL;
+use criterion::Criterion;
 use rsi_proto::engine::EngineConfig;
 use rsi_proto::protocol::EthernetConfig;
-use rsi_proto::session::{CoreConfig, RsiCore};
+use rsi_proto::session::{CoreConfig, Handled, RsiCore};
 use std::hint::black_box;
-
-const TELEGRAM: &[u8] =
-    include_bytes!("../../../testdata/rsi-configs/kuka-rsi_MathiasBalling/kr10_monitor_first.xml");
+use test_support::bench::{Case, interleaved, print_table};
 
 /// The real telegram with its IPOC replaced (same length: 7 digits) and RIst X moved onto the
 /// paper's seam.
 fn variants(n: usize) -> Vec<Vec<u8>> {
-    let text = std::str::from_utf8(TELEGRAM).unwrap();
+    let text = std::str::from_utf8(REAL).unwrap();
     (0..n)
         .map(|k| {
             text.replace(
@@ -29,7 +38,9 @@ fn variants(n: usize) -> Vec<Vec<u8>> {
         .collect()
 }
 
-fn cycle(c: &mut Criterion) {
+/// The session core of `fsw-rsi serve` with the default config and the paper's plan, and a
+/// closure that feeds it the next telegram 4 ms after the previous one.
+fn core_cycle(telegrams: &[Vec<u8>]) -> impl FnMut() -> bool + '_ {
     let plan = plan::paper_plan();
     let mut core = RsiCore::new(
         EthernetConfig::default_imfree(),
@@ -38,19 +49,53 @@ fn cycle(c: &mut Criterion) {
         CoreConfig::default(),
     )
     .unwrap();
-    let telegrams = variants(10_000);
     let mut out = Vec::with_capacity(4096);
     let mut k = 0usize;
     let peer: std::net::SocketAddr = "192.168.1.10:49001".parse().unwrap();
-    c.bench_function("parse + evaluate + write (540-byte telegram)", |b| {
-        b.iter(|| {
-            let t = &telegrams[k % telegrams.len()];
-            k += 1;
-            let now = rsi_proto::Timestamp::from_nanos(4_000_000 * k as u64);
-            black_box(core.handle(now, peer, black_box(t), &mut out));
-        })
-    });
+    move || {
+        let t = &telegrams[k % telegrams.len()];
+        k += 1;
+        let now = rsi_proto::Timestamp::from_nanos(4_000_000 * k as u64);
+        matches!(
+            black_box(core.handle(now, peer, black_box(t), &mut out)),
+            Handled::Reply { .. }
+        )
+    }
 }
 
-criterion_group!(benches, cycle);
-criterion_main!(benches);
+fn main() {
+    let telegrams = variants(10_000);
+    let mut c = Criterion::default().configure_from_args();
+    let mut cycle = core_cycle(&telegrams);
+    c.bench_function("parse + evaluate + write (540-byte telegram)", |b| {
+        b.iter(&mut cycle)
+    });
+    c.final_summary();
+
+    // A fresh core: the IPOCs start again from the first telegram.
+    let mut cycle = core_cycle(&telegrams);
+    let mut replies = 0u64;
+    let mut out = Vec::with_capacity(512);
+    let mut cases = common::baseline_cases(&mut out, "ImFree");
+    cases.extend([Case::new(
+        "RsiCore::handle (parse + evaluate + write)",
+        || {
+            replies += u64::from(cycle());
+        },
+    )]);
+    let (rounds, batch) = (3000, 40);
+    let timings = interleaved(&mut cases, rounds, batch);
+    drop(cases);
+    let fed = rounds * batch + batch.max(1000);
+    print_table(
+        "Interleaved medians (3000 rounds of 40 iterations per case)",
+        &timings,
+        "baseline: quick-xml events only",
+    );
+    // The 10,000 telegrams are fed round and round: where the IPOC falls back to the first
+    // one the core does not answer that telegram (stale), as it should.
+    println!(
+        "({replies} replies to {fed} telegrams; the unanswered ones are the IPOC falling back \
+         every 10,000 telegrams)"
+    );
+}

@@ -187,6 +187,13 @@ proptest! {
             rist.join(" ")
         );
         check(faults::props::rob_datagram, t.as_bytes())?;
+        check(faults::props::rob_fast_parse, t.as_bytes())?;
+    }
+
+    #[test]
+    fn rob_fast_parse_mutated_telegrams(which in 0usize..4, e in edits(), c in cut()) {
+        let seeds = rob_seeds();
+        check(faults::props::rob_fast_parse, &mutate(&seeds[which], &e, c))?;
     }
 
     #[test]

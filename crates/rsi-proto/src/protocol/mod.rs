@@ -10,7 +10,11 @@
 //!   expanded), one value slot per TAG ([`SlotId`], looked up with [`Layout::slot`]).
 //! - [`Values`]: a reusable buffer of slot values with presence flags.
 //! - [`Layout::parse`] → [`Telegram`] / [`TelegramError`]; [`Layout::write`] / [`WriteError`].
-//!   Neither allocates in steady state (proven by `tests/protocol_alloc.rs`).
+//!   Neither allocates in steady state (proven by `tests/proto/alloc.rs`). `parse` runs a
+//!   single-pass scanner specialised to the layout ([`Layout::parse_fast`]) and falls back
+//!   to the general tokenizer ([`Layout::parse_general`]) when the telegram deviates from the
+//!   plain shape; the result is the general tokenizer's on every input
+//!   (`tests/proto/differential.rs`, fuzz target `rob_fast_parse`).
 //! - [`roundtrip`]: the emit-parse and parse-emit-parse properties, reusable by fuzzers.
 //!
 //! Units are those of the controller: RIst, RSol and RKorr X, Y, Z in mm and A, B, C in
@@ -41,6 +45,7 @@ mod layout;
 mod number;
 mod parse;
 pub mod roundtrip;
+mod scan;
 mod text;
 mod values;
 mod write;
@@ -50,7 +55,7 @@ pub use config::{
 };
 pub use error::{ConfigError, ConfigErrorKind};
 pub use layout::{Layout, Root, SlotDef, SlotId, WireAttribute, WireElement};
-pub use number::MAX_DECIMALS;
+pub use number::{MAX_DECIMALS, parse_decimal};
 pub use parse::{Malformed, Telegram, TelegramError};
 pub use text::ShortStr;
 pub use values::{ValueError, Values};

@@ -50,7 +50,8 @@ const DIGIT_PAIRS: &[u8; 200] = b"\
 8081828384858687888990919293949596979899";
 
 /// Parses a decimal number as written in an RSI telegram: optional sign, digits, optional
-/// fraction, optional exponent (`1.5e-3`), surrounding XML whitespace ignored.
+/// fraction, optional exponent (`1.5e-3`), surrounding XML whitespace ignored. The number
+/// parser of the general tokenizer ([`super::Layout::parse_general`]).
 ///
 /// Returns `None` when the text is not a number. The result may be non-finite (`inf`, `NaN`,
 /// `1e400`): the caller rejects those. Correctly rounded (the fast path divides an exact
@@ -89,11 +90,24 @@ pub fn parse_decimal(text: &str) -> Option<f64> {
             }
         }
     }
-    if fast && n_digits > 0 && mantissa <= (1u64 << 53) && frac_digits < POW10_F64.len() {
-        let v = mantissa as f64 / POW10_F64[frac_digits];
+    if fast
+        && n_digits > 0
+        && let Some(v) = exact_fast_path(mantissa, frac_digits)
+    {
         return Some(if neg { -v } else { v });
     }
     t.parse::<f64>().ok()
+}
+
+/// `mantissa / 10^frac_digits` when both are exact in f64 (mantissa at most 2^53, at most 22
+/// decimals): one IEEE division, correctly rounded (Clinger's fast path). `None` otherwise.
+#[inline(always)]
+pub(crate) fn exact_fast_path(mantissa: u64, frac_digits: usize) -> Option<f64> {
+    if mantissa <= (1u64 << 53) && frac_digits < POW10_F64.len() {
+        Some(mantissa as f64 / POW10_F64[frac_digits])
+    } else {
+        None
+    }
 }
 
 /// Parses an unsigned decimal integer (IPOC): digits only, surrounding XML whitespace ignored.

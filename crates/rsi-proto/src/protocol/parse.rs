@@ -405,7 +405,7 @@ impl<'a> Tokenizer<'a> {
 /// [`quick_xml::parser::ElementParser`] done as one scalar pass (its `memchr3` iterator
 /// restarts at every quote, and an RSI tag holds a dozen quotes in 70 bytes).
 #[inline]
-fn tag_end(bytes: &[u8]) -> Option<usize> {
+pub(crate) fn tag_end(bytes: &[u8]) -> Option<usize> {
     let mut quote = 0u8;
     for (i, &b) in bytes.iter().enumerate() {
         if quote == 0 {
@@ -443,7 +443,28 @@ impl Layout {
     /// `bytes`. Never panics; allocates nothing. Elements the layout does not know are
     /// skipped and counted; slots the telegram lacks stay absent and are counted. Attribute
     /// order does not matter; numbers may have any number of decimals and an exponent.
+    ///
+    /// The single-pass scanner ([`Layout::parse_fast`]) reads the plain shape a controller
+    /// sends every cycle; a telegram that deviates from it goes to the general tokenizer
+    /// ([`Layout::parse_general`]). The result is the general tokenizer's on every input
+    /// (same values, same errors).
+    #[inline]
     pub fn parse<'a>(
+        &self,
+        bytes: &'a [u8],
+        root: Root,
+        values: &mut Values,
+    ) -> Result<Telegram<'a>, TelegramError> {
+        if let Some(telegram) = self.parse_fast(bytes, root, values) {
+            return Ok(telegram);
+        }
+        self.parse_general(bytes, root, values)
+    }
+
+    /// [`Layout::parse`] with the general tokenizer alone: any well-formed telegram of two
+    /// levels, every error named with its byte offset. The reference the single-pass scanner
+    /// is checked against (differential tests and fuzzing).
+    pub fn parse_general<'a>(
         &self,
         bytes: &'a [u8],
         root: Root,

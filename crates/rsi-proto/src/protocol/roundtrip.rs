@@ -4,12 +4,15 @@
 //!   decimals, LONG, BOOL and STRING exactly, IPOC and Type exactly, nothing unknown).
 //! - [`parse_emit_parse`]: any datagram that parses, written back and parsed again, gives
 //!   the same values. This is the property a fuzzer drives with arbitrary bytes.
+//! - [`scanner_matches_general`]: the single-pass scanner ([`Layout::parse_fast`]) and
+//!   [`Layout::parse`] give exactly what the general tokenizer ([`Layout::parse_general`])
+//!   gives: the same telegram or the same error, the same values bit for bit.
 //!
 //! These allocate (they are checks, not the per-cycle path).
 
 use super::config::ValueType;
 use super::layout::{Layout, Root};
-use super::parse::TelegramError;
+use super::parse::{Telegram, TelegramError};
 use super::values::Values;
 use super::write::WriteError;
 
@@ -214,4 +217,96 @@ pub fn parse_emit_parse(
         Err(RoundTripError::Write(e)) => Ok(ParseEmitParse::Unwritable(e)),
         Err(other) => Err(other),
     }
+}
+
+/// A difference between the single-pass scanner (or [`Layout::parse`]) and the general
+/// tokenizer, described.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct Disagreement(pub String);
+
+/// Checks that the values of two parses of `datagram` are the same: presence, numbers bit for
+/// bit, strings as read.
+fn same_values(
+    layout: &Layout,
+    datagram: &[u8],
+    ours: &Values,
+    reference: &Values,
+) -> Result<(), String> {
+    for (slot, def) in layout.slot_ids().zip(layout.slots()) {
+        let (a, b) = (ours.is_present(slot), reference.is_present(slot));
+        if a != b {
+            return Err(format!("{}: present {a}, general tokenizer {b}", def.tag));
+        }
+        if def.ty == ValueType::String {
+            let (a, b) = (
+                ours.str_value(slot, datagram),
+                reference.str_value(slot, datagram),
+            );
+            if a != b {
+                return Err(format!("{}: {a:?}, general tokenizer {b:?}", def.tag));
+            }
+        } else {
+            let (a, b) = (
+                ours.get(slot).map(f64::to_bits),
+                reference.get(slot).map(f64::to_bits),
+            );
+            if a != b {
+                return Err(format!(
+                    "{}: {:?}, general tokenizer {:?}",
+                    def.tag,
+                    ours.get(slot),
+                    reference.get(slot)
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Parses `datagram` with the general tokenizer, the single-pass scanner alone and
+/// [`Layout::parse`]; checks that `parse` gives the general tokenizer's result (telegram or
+/// error) and values, and that when the scanner reads the datagram the general tokenizer
+/// reads it too, to the same telegram and values. Returns whether the scanner read it.
+pub fn scanner_matches_general(
+    layout: &Layout,
+    root: Root,
+    datagram: &[u8],
+) -> Result<bool, Disagreement> {
+    let mut general = layout.new_values();
+    let mut fast = layout.new_values();
+    let mut combined = layout.new_values();
+    // Stale values from another datagram must not leak into a parse.
+    for values in [&mut fast, &mut combined] {
+        values.fill_missing_with_zero();
+    }
+    let want: Result<Telegram<'_>, TelegramError> =
+        layout.parse_general(datagram, root, &mut general);
+    let got = layout.parse(datagram, root, &mut combined);
+    let text = || String::from_utf8_lossy(datagram).into_owned();
+    if got != want {
+        return Err(Disagreement(format!(
+            "parse gives {got:?}, the general tokenizer {want:?}, for {:?}",
+            text()
+        )));
+    }
+    if want.is_ok() {
+        same_values(layout, datagram, &combined, &general)
+            .map_err(|e| Disagreement(format!("parse: {e}, for {:?}", text())))?;
+    }
+    let Some(scanned) = layout.parse_fast(datagram, root, &mut fast) else {
+        return Ok(false);
+    };
+    match &want {
+        Ok(t) if *t == scanned => {}
+        _ => {
+            return Err(Disagreement(format!(
+                "the scanner reads {scanned:?}, the general tokenizer gives {want:?}, for {:?}",
+                text()
+            )));
+        }
+    }
+    same_values(layout, datagram, &fast, &general)
+        .map_err(|e| Disagreement(format!("scanner: {e}, for {:?}", text())))?;
+    Ok(true)
 }

@@ -1,7 +1,8 @@
 //! Zero heap allocation per cycle in steady state, under the binary's counting allocator
 //! (per-thread counts): parse the real 540-byte telegram and write the RKorr reply 10,000 times;
-//! and the whole per-cycle path (parse, engine with its envelope and Delay feedback, write)
-//! through `RsiCore::handle`.
+//! the whole per-cycle path (parse, engine with its envelope and Delay feedback, write)
+//! through `RsiCore::handle` on the real telegram's shape; and each parser alone (the
+//! single-pass scanner, the general tokenizer, and `parse` falling back from one to the other).
 
 use std::path::Path;
 
@@ -44,6 +45,8 @@ fn parse_and_write_allocate_nothing_after_warm_up() {
     let mut out = Vec::new();
     let mut checksum = 0.0;
     let mut ipocs = 0u64;
+    // The cycle below runs the single-pass scanner (not the general tokenizer it falls back to).
+    assert!(rob.parse_fast(REAL, Root::Rob, &mut received).is_some());
     let mut cycle = |k: u64| {
         let t = rob.parse(REAL, Root::Rob, &mut received).unwrap();
         let (px, pz) = (received.get(x).unwrap(), received.get(z).unwrap());
@@ -115,6 +118,14 @@ fn ten_thousand_cycles_of_the_session_core_without_allocation() {
                 .into_bytes()
         })
         .collect();
+    // The core's layout (the default SEND list) reads these with the single-pass scanner,
+    // skipping the three elements it does not know.
+    let rob = EthernetConfig::default_imfree().send_layout().clone();
+    let mut values = rob.new_values();
+    for t in &telegrams {
+        let scanned = rob.parse_fast(t, Root::Rob, &mut values);
+        assert_eq!(scanned.map(|t| t.unknown_elements), Some(3));
+    }
     let mut out = Vec::with_capacity(4096);
     for (k, t) in telegrams[..100].iter().enumerate() {
         let now = Timestamp::from_nanos(4_000_000 * k as u64);
@@ -135,4 +146,36 @@ fn ten_thousand_cycles_of_the_session_core_without_allocation() {
     });
     assert_eq!(replies, 10_000);
     assert_eq!(allocations, 0, "{allocations} allocations in 10,000 cycles");
+}
+
+#[test]
+fn the_scanner_and_the_general_tokenizer_allocate_nothing() {
+    let config = EthernetConfig::default_imfree();
+    let rob = config.send_layout();
+    let mut values = rob.new_values();
+    // A deviation the scanner leaves to the general tokenizer (attribute order).
+    let reordered = TELEGRAM.replace(
+        "X=\"392.5202\" Y=\"-835.1321\"",
+        "Y=\"-835.1321\" X=\"392.5202\"",
+    );
+    assert!(
+        rob.parse_fast(reordered.as_bytes(), Root::Rob, &mut values)
+            .is_none()
+    );
+    let mut ipocs = 0;
+    let n = allocations(|| {
+        for _ in 0..1000 {
+            ipocs += rob
+                .parse_fast(REAL, Root::Rob, &mut values)
+                .map_or(0, |t| t.ipoc);
+            ipocs += rob
+                .parse_general(REAL, Root::Rob, &mut values)
+                .map_or(0, |t| t.ipoc);
+            ipocs += rob
+                .parse(reordered.as_bytes(), Root::Rob, &mut values)
+                .map_or(0, |t| t.ipoc);
+        }
+    });
+    assert_eq!(n, 0, "{n} allocations");
+    assert_eq!(ipocs, 3 * 1000 * 3_312_758);
 }

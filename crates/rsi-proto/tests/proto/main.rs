@@ -9,6 +9,7 @@ static ALLOC: test_support::CountingAllocator = test_support::CountingAllocator;
 mod alloc;
 mod clock;
 mod configs;
+mod differential;
 mod engine;
 mod hostile;
 mod props;

@@ -28,7 +28,7 @@ fn xml_files(dir: &Path, out: &mut Vec<PathBuf>) {
 }
 
 /// Every config in testdata that parses (the folder test checks which ones do).
-fn configs() -> &'static [EthernetConfig] {
+pub(crate) fn configs() -> &'static [EthernetConfig] {
     static CONFIGS: std::sync::OnceLock<Vec<EthernetConfig>> = std::sync::OnceLock::new();
     CONFIGS.get_or_init(|| {
         let mut files = Vec::new();
@@ -80,7 +80,7 @@ fn assert_parse_emit_parse(bytes: &[u8]) -> Result<(), TestCaseError> {
 }
 
 #[derive(Clone, Debug)]
-enum Mutation {
+pub(crate) enum Mutation {
     Flip(usize, u8),
     Insert(usize, Vec<u8>),
     Delete(usize, usize),
@@ -88,7 +88,7 @@ enum Mutation {
     Duplicate(usize, usize),
 }
 
-fn mutation() -> impl Strategy<Value = Mutation> {
+pub(crate) fn mutation() -> impl Strategy<Value = Mutation> {
     let snippet = prop_oneof![
         Just(b"<".to_vec()),
         Just(b">".to_vec()),
@@ -115,7 +115,7 @@ fn mutation() -> impl Strategy<Value = Mutation> {
     ]
 }
 
-fn apply(bytes: &mut Vec<u8>, m: &Mutation) {
+pub(crate) fn apply(bytes: &mut Vec<u8>, m: &Mutation) {
     let len = bytes.len();
     match m {
         Mutation::Flip(i, b) => {
@@ -143,7 +143,7 @@ fn apply(bytes: &mut Vec<u8>, m: &Mutation) {
 }
 
 /// XML-like noise: pieces of telegrams in random order.
-fn xmlish() -> impl Strategy<Value = Vec<u8>> {
+pub(crate) fn xmlish() -> impl Strategy<Value = Vec<u8>> {
     let piece = prop_oneof![
         Just("<Rob Type=\"KUKA\">"),
         Just("<Rob>"),
@@ -181,7 +181,7 @@ fn pow10(d: u8) -> f64 {
 }
 
 /// A random value for a slot of type `ty`, writable with `decimals` decimals.
-fn random_value(rng: &mut StdRng, ty: ValueType, decimals: u8) -> f64 {
+pub(crate) fn random_value(rng: &mut StdRng, ty: ValueType, decimals: u8) -> f64 {
     match ty {
         ValueType::Bool => f64::from(rng.random_range(0..=1u8)),
         ValueType::Long => f64::from(rng.random::<i32>()),

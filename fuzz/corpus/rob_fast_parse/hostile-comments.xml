@@ -1,0 +1,1 @@
+﻿<!-- c --><Rob Type="KUKA"><!-- x --><RIst X="1350.0"/><IPOC> 1003612 </IPOC></Rob><!-- end -->

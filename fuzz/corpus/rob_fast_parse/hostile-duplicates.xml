@@ -1,0 +1,1 @@
+<Rob Type="KUKA"><RIst X="1" X="2"/><RIst X="3"/><IPOC>1</IPOC><IPOC>2</IPOC></Rob>

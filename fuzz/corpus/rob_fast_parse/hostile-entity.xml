@@ -1,0 +1,1 @@
+<?xml version="1.0"?><!DOCTYPE Rob [<!ENTITY a "aaaa"><!ENTITY b "&a;&a;&a;">]><Rob Type="&b;"><RIst X="&a;"/><IPOC>1</IPOC></Rob>

@@ -1,0 +1,1 @@
+<Rob Type="KUKA"><RIst X="NaN" Y="inf" Z="1e400" A="-0" B="1e308" C="0x10"/><Delay D="-1"/><IPOC>1003612</IPOC></Rob>
