@@ -1,9 +1,13 @@
 //! Loopback round trip of `fsw-rsi serve`'s loop against a bare UDP echo, measured in one run
-//! and interleaved sample by sample: both servers pinned to CPU 0, the client pinned to CPU 1;
-//! back to back and at 4 ms pacing; without and with a CPU hog on the servers' core.
+//! and interleaved sample by sample. Both servers get the real-time treatment `serve` gives
+//! itself (SCHED_FIFO priority 80, pinned to CPU 0, memory locked, through
+//! `rsi_server::server::apply_realtime`); the client, in the controller's place, is SCHED_FIFO
+//! 80 pinned to CPU 1. Cases: back to back and at 4 ms pacing; without a CPU hog, with one on
+//! the servers' core and with one on the client's core (a normal-priority busy loop). Prints
+//! the median, p99, p99.9 and max of both and their ratios (serve over echo).
 //!
 //! Run: `cargo bench -p rsi-server --bench loopback` (prints a table; `-- --samples N` to change
-//! the number of samples per case, default 3000).
+//! the number of samples per case, default 3000 back to back, at most 1500 paced).
 
 use std::net::{SocketAddr, UdpSocket};
 use std::sync::Arc;
@@ -11,24 +15,16 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use hdrhistogram::Histogram;
-use rsi_proto::engine::EngineConfig;
-use rsi_proto::protocol::EthernetConfig;
-use rsi_proto::session::{CoreConfig, RsiCore};
-use rsi_server::server::{RealtimeOptions, Server, ServerOptions, apply_realtime};
+use rsi_server::server::{Server, ServerOptions};
+
+mod common;
+use common::{lock_memory, realtime, spawn_hog};
 
 const TELEGRAM: &[u8] =
     include_bytes!("../../../testdata/rsi-configs/kuka-rsi_MathiasBalling/kr10_monitor_first.xml");
 
-fn pin(cpu: usize) {
-    let w = apply_realtime(&RealtimeOptions {
-        fifo_priority: 0,
-        lock_memory: false,
-        cpu: Some(cpu),
-    });
-    for w in w {
-        eprintln!("warning: {w}");
-    }
-}
+/// SCHED_FIFO priority of the servers and the client (`serve`'s default).
+const FIFO: i32 = 80;
 
 fn spawn_echo(stop: Arc<AtomicBool>) -> SocketAddr {
     let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
@@ -36,7 +32,7 @@ fn spawn_echo(stop: Arc<AtomicBool>) -> SocketAddr {
         .unwrap();
     let addr = sock.local_addr().unwrap();
     std::thread::spawn(move || {
-        pin(0);
+        realtime(0, FIFO);
         let mut buf = vec![0u8; 65536];
         while !stop.load(Ordering::Relaxed) {
             if let Ok((n, from)) = sock.recv_from(&mut buf) {
@@ -48,18 +44,7 @@ fn spawn_echo(stop: Arc<AtomicBool>) -> SocketAddr {
 }
 
 fn spawn_serve(stop: Arc<AtomicBool>) -> SocketAddr {
-    let plan = plan::paper_plan();
-    let core = RsiCore::new(
-        EthernetConfig::default_imfree(),
-        plan::PlanEvaluator::new(&plan),
-        EngineConfig::from_plan(&plan),
-        CoreConfig::default(),
-    )
-    .unwrap()
-    .with_policy(rsi_proto::PeerPolicy {
-        session_timeout: Duration::from_secs(3600),
-        ..Default::default()
-    });
+    let core = common::serve_core(Duration::from_secs(3600));
     let server = Server::bind(
         core,
         ServerOptions {
@@ -70,20 +55,10 @@ fn spawn_serve(stop: Arc<AtomicBool>) -> SocketAddr {
     .unwrap();
     let addr = server.local_addr().unwrap();
     std::thread::spawn(move || {
-        pin(0);
+        realtime(0, FIFO);
         let _ = server.run(&stop, |_, _, _, _| {});
     });
     addr
-}
-
-fn spawn_hog(cpu: usize, stop: Arc<AtomicBool>) {
-    std::thread::spawn(move || {
-        pin(cpu);
-        let mut x = 0u64;
-        while !stop.load(Ordering::Relaxed) {
-            x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(1));
-        }
-    });
 }
 
 struct Stats {
@@ -160,10 +135,12 @@ fn main() {
     if args.iter().any(|a| a == "--list") {
         return;
     }
+    // Memory locked for the whole process, as `serve` does.
+    lock_memory();
     let stop = Arc::new(AtomicBool::new(false));
     let echo = spawn_echo(stop.clone());
     let serve = spawn_serve(stop.clone());
-    pin(1);
+    realtime(1, FIFO);
     // One client socket for the whole run: the server locks its session to the first address.
     let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
     sock.set_read_timeout(Some(Duration::from_millis(200)))
@@ -172,25 +149,25 @@ fn main() {
     // Warm up both paths.
     measure(&sock, echo, serve, 200, None, &mut ipoc);
     println!(
-        "loopback round trip, µs (servers on CPU 0, client on CPU 1, {samples} samples each, interleaved)"
+        "loopback round trip, µs (echo and serve SCHED_FIFO {FIFO} on CPU 0, client SCHED_FIFO {FIFO} \
+         on CPU 1, memory locked; {samples} samples each back to back, interleaved)"
     );
     println!(
-        "{:<28} {:>26} {:>26} {:>16}",
-        "case", "bare echo med/p99/p99.9/max", "serve med/p99/p99.9/max", "ratio med/p99"
+        "{:<30} {:>30} {:>30} {:>24}",
+        "case", "bare echo med/p99/p99.9/max", "serve med/p99/p99.9/max", "ratio med/p99/p99.9/max"
     );
+    let pace = Some(Duration::from_millis(4));
     for (name, pacing, hog) in [
-        ("back to back", None, false),
-        ("4 ms pacing", Some(Duration::from_millis(4)), false),
-        ("back to back, hog on CPU 0", None, true),
-        (
-            "4 ms pacing, hog on CPU 0",
-            Some(Duration::from_millis(4)),
-            true,
-        ),
+        ("back to back", None, None),
+        ("4 ms pacing", pace, None),
+        ("back to back, hog on CPU 0", None, Some(0)),
+        ("4 ms pacing, hog on CPU 0", pace, Some(0)),
+        ("back to back, hog on CPU 1", None, Some(1)),
+        ("4 ms pacing, hog on CPU 1", pace, Some(1)),
     ] {
         let hog_stop = Arc::new(AtomicBool::new(false));
-        if hog {
-            spawn_hog(0, hog_stop.clone());
+        if let Some(cpu) = hog {
+            spawn_hog(cpu, hog_stop.clone());
             std::thread::sleep(Duration::from_millis(50));
         }
         let n = if pacing.is_some() {
@@ -201,7 +178,7 @@ fn main() {
         let (e, s) = measure(&sock, echo, serve, n, pacing, &mut ipoc);
         hog_stop.store(true, Ordering::Relaxed);
         println!(
-            "{:<28} {:>6.1}/{:>6.1}/{:>6.1}/{:>7.1} {:>6.1}/{:>6.1}/{:>6.1}/{:>7.1} {:>7.2}/{:>6.2}{}",
+            "{:<30} {:>6.1}/{:>6.1}/{:>6.1}/{:>8.1} {:>6.1}/{:>6.1}/{:>6.1}/{:>8.1} {:>5.2}/{:>5.2}/{:>5.2}/{:>5.2}{}",
             name,
             e.median,
             e.p99,
@@ -213,6 +190,8 @@ fn main() {
             s.max,
             s.median / e.median,
             s.p99 / e.p99,
+            s.p999 / e.p999,
+            s.max / e.max,
             if e.lost + s.lost > 0 {
                 format!("  lost: echo {} serve {}", e.lost, s.lost)
             } else {
