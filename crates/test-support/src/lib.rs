@@ -2,7 +2,7 @@
 //!
 //! - [`alloc`]: a counting global allocator (the allocations and the peak of live heap bytes of
 //!   the calling thread), for the tests that prove a path allocation-free;
-//! - [`bench`]: interleaved timing (cases round after round, medians) for the benches that
+//! - [`bench`](mod@bench): interleaved timing (cases round after round, medians) for the benches that
 //!   print figures against baselines measured in the same run;
 //! - [`tools`]: the check for the system tools (tshark, chromium, ...) some tests need: without
 //!   them such a test says loudly that it did not run and passes; with `FSW_REQUIRE_TOOLS=1`
