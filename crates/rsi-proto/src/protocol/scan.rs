@@ -424,3 +424,39 @@ fn scan<'a>(
         datagram: bytes,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::{number, starts_at, tag_end, tag_end_fast};
+    use proptest::prelude::*;
+
+    proptest! {
+        #[test]
+        fn tag_end_fast_agrees_with_tag_end(bytes in prop::collection::vec(
+            prop_oneof![Just(b'>'), Just(b'"'), Just(b'\''), Just(b'a'), Just(b'='), Just(b' ')],
+            0..40,
+        )) {
+            prop_assert_eq!(tag_end_fast(&bytes), tag_end(&bytes));
+        }
+
+        #[test]
+        fn starts_at_agrees_with_starts_with(
+            bytes in prop::collection::vec(prop_oneof![Just(b'a'), Just(b'b')], 0..40),
+            pat in prop::collection::vec(prop_oneof![Just(b'a'), Just(b'b')], 0..24),
+            p in 0..45usize,
+        ) {
+            let want = bytes.get(p..).is_some_and(|rest| rest.starts_with(&pat));
+            prop_assert_eq!(starts_at(&bytes, p, &pat), want);
+        }
+
+        #[test]
+        fn numbers_are_read_as_the_standard_library_reads_them(
+            text in "-?[0-9]{1,25}(\\.[0-9]{1,25})?",
+        ) {
+            let bytes = format!("{text}\"");
+            let want: f64 = text.parse().unwrap();
+            let got = number(bytes.as_bytes(), 0, b'"');
+            prop_assert_eq!(got.map(|(v, end)| (v.to_bits(), end)), Some((want.to_bits(), text.len())));
+        }
+    }
+}
