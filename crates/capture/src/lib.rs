@@ -62,5 +62,6 @@ pub use recorder::{
     rotated_path,
 };
 pub use write::{
-    IPV4_TTL, MAX_EVENT_TEXT, MAX_UDP_PAYLOAD, PcapngEncoder, PcapngHeader, PcapngWriter, SNAPLEN,
+    EVENT_PREFIX, IPV4_TTL, MAX_EVENT_TEXT, MAX_UDP_PAYLOAD, PcapngEncoder, PcapngHeader,
+    PcapngWriter, SNAPLEN,
 };

@@ -168,7 +168,7 @@ pub struct Capture {
     pub stats: ReadStats,
     /// `Some` when the input ends inside a block or record.
     pub truncated: Option<TruncationInfo>,
-    /// Events recorded between the datagrams (see [`crate::PcapngEncoder::encode_event`]),
+    /// Events recorded between the datagrams (see [`crate::PcapngEncoder::encode_datagram_with_event`]),
     /// in file order.
     pub events: Vec<CaptureEvent>,
 }

@@ -3,7 +3,9 @@
 //! the compensation of the difference between the measured (low-pass filtered) wrench and the
 //! nominal one, at the reported joints, with the planner's model (Eq. 6, docs/model.md §2):
 //!
-//!     residual = L_a·J(q)·K⁻¹·J(q)ᵀ·(W_measured − W_nominal)
+//! ```text
+//! residual = L_a·J(q)·K⁻¹·J(q)ᵀ·(W_measured − W_nominal)
+//! ```
 //!
 //! (the gravity term cancels in the difference). Sans-IO, no allocation: a few 6×6 products
 //! per cycle. A reading that is missing, not finite, implausibly large or frozen (the same
