@@ -3,17 +3,20 @@
 //! controller's judgement, faults (network, controller and server restarts, plan swaps),
 //! hostile input to the serve process, recording and replay, the shipped configuration, the
 //! stiffness identification (`sim-measure`, `identify`, `experiment --robot`), on-line
-//! compensation, the commands' exit status when their work failed, the live monitor.
+//! compensation, the commands' exit status when their work failed, the live monitor, the
+//! planner's commands (`deflect`, `plan`) and the finishing commands.
 
 mod faults_support;
 mod support;
 
+mod cli_plan;
 mod closed_loop;
 mod controller_behaviour;
 mod exit_status;
 mod faults_controller;
 mod faults_network;
 mod faults_server_restart;
+mod finishing_cli;
 mod hostile_serve;
 mod identify_cli;
 mod monitor_live;

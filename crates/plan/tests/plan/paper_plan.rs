@@ -143,7 +143,7 @@ fn plan_json_round_trips_and_bad_files_are_named() {
 #[test]
 #[allow(clippy::needless_range_loop)] // six-column rows compared in parallel
 fn every_pose_matches_the_independent_reference() {
-    let text = include_str!("../../../testdata/paper_path_reference.json");
+    let text = include_str!("../../../../testdata/paper_path_reference.json");
     let r: serde_json::Value = serde_json::from_str(text).unwrap();
     let rows = |v: &serde_json::Value| -> Vec<[f64; 6]> {
         v.as_array()
