@@ -357,3 +357,39 @@ fn a_ramp_out_the_controller_does_not_finish_is_flagged() {
         ended.stderr
     );
 }
+
+/// A stop after the controller has left (its session ended by the timeout, as when a KUKA
+/// program leaves RSI): nothing to ramp out, so no ramp-out warning; the outcome says no
+/// session was active and what the last session ended with.
+#[test]
+fn a_stop_after_the_controller_left_is_not_a_broken_ramp_out() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("serve.toml");
+    std::fs::write(
+        &path,
+        "controller = \"any\"\nsession_timeout_ms = 200\n[envelope]\nramp_out_cycles = 50\n",
+    )
+    .unwrap();
+    let server = serve(&path);
+    let wait = Duration::from_millis(500);
+    let mut c = Controller::new(server.addr, 1_000);
+    for _ in 0..300 {
+        c.cycle(wait).expect("answered");
+    }
+    // The controller leaves; the session times out before the stop.
+    std::thread::sleep(Duration::from_millis(600));
+    server.signal(libc::SIGINT);
+    let ended = server.0.wait(Duration::from_secs(5));
+    assert!(ended.status.success(), "{}", ended.stderr);
+    let v = json(&ended);
+    assert_eq!(v["stop"]["in_session"], false, "{v}");
+    assert_eq!(v["stop"]["aborted"], false, "{v}");
+    let z = v["stop"]["last_sent"][2].as_f64().unwrap();
+    assert!(z < -1.0, "what the last session ended with: {v}");
+    assert!(
+        !ended.stderr.contains("stopped answering")
+            && ended.stderr.contains("no session was active"),
+        "{}",
+        ended.stderr
+    );
+}

@@ -172,6 +172,12 @@ pub fn run_closed_loop_monitored(
                 }
             },
         );
+        // The controller has left RSI (the weld is done, or it broke off): let the server see
+        // the session end (no telegram for the session timeout) before the stop, as on a cell;
+        // a stop inside the session would ramp out towards a controller that no longer listens.
+        std::thread::sleep(std::time::Duration::from_millis(
+            settings.session_timeout_ms.saturating_add(50),
+        ));
         shutdown.store(true, Ordering::Relaxed);
         let server = handle.join().map_err(|_| ExperimentError::Panicked)?;
         Ok::<_, ExperimentError>((server, net))

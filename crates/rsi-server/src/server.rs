@@ -155,6 +155,10 @@ pub struct StopOutcome {
     pub ramped_out: bool,
     /// Whether a second request ended the ramp-out at once.
     pub aborted: bool,
+    /// Whether a session was active when the stop was requested: `false` when the controller
+    /// had already left (its last session ended by the session timeout), so there was nothing
+    /// to ramp out and `last_sent` is what that session ended with.
+    pub in_session: bool,
     /// The total correction of the last reply sent (x, y, z mm, A, B, C degrees): non-zero
     /// when the controller stopped answering before the ramp-out ended, or it was aborted.
     pub last_sent: plan::PerAxis<f64>,
@@ -226,6 +230,12 @@ impl std::fmt::Display for ServerSummary {
         if let Some(stop) = &self.stop {
             if stop.ramped_out {
                 write!(f, "\nstop: the correction ramped out to zero")?;
+            } else if !stop.in_session {
+                write!(
+                    f,
+                    "\nstop: no session was active (the controller had left; its last session ended with {})",
+                    format_correction(&stop.last_sent)
+                )?;
             } else {
                 let why = if stop.aborted {
                     "a second stop request ended the ramp-out"
@@ -470,6 +480,7 @@ impl Server {
         let stamp = |t: Instant| Timestamp::from_duration(t.saturating_duration_since(epoch));
         let mut last_summary = Instant::now();
         let mut stopping = false;
+        let mut stop_in_session = false;
         let mut aborted = false;
         // The flags of the last cycle answered, for the session state the monitor shows.
         let mut last_flags = rsi_proto::CycleFlags::default();
@@ -477,6 +488,7 @@ impl Server {
             let requests = shutdown.requests();
             if requests >= 1 && !stopping {
                 stopping = true;
+                stop_in_session = self.core.peer().is_some();
                 self.core.request_stop(stamp(Instant::now()));
                 if let Some(peer) = self.core.peer() {
                     on_datagram(Direction::StopRequested, peer, &[], Instant::now());
@@ -641,6 +653,11 @@ impl Server {
             let ramped_out = !aborted && last_sent.all(|v| *v == 0.0);
             if ramped_out {
                 tracing::info!("stop: the correction ramped out to zero");
+            } else if !stop_in_session {
+                tracing::info!(
+                    "stop: no session was active (the controller had left; its last session ended with {})",
+                    format_correction(&last_sent)
+                );
             } else if !aborted {
                 tracing::warn!(
                     "stop: the controller stopped answering before the ramp-out ended; it may hold {}",
@@ -650,6 +667,7 @@ impl Server {
             summary.stop = Some(StopOutcome {
                 ramped_out,
                 aborted,
+                in_session: stop_in_session,
                 last_sent,
             });
         }
