@@ -2,6 +2,8 @@
 //! loaded from TOML and validated.
 //!
 //! Units in the model: metres, radians (degrees in the file), N·m/rad, kg.
+// Without the `model-file` feature the file's schema and its checks are not reached.
+#![cfg_attr(not(feature = "model-file"), allow(dead_code, unused_imports))]
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -174,6 +176,7 @@ struct ModelFile {
 
 impl RobotModel {
     /// The embedded KUKA KR500-2MT model with the paper's FSW tool.
+    #[cfg(feature = "model-file")]
     pub fn kr500_2mt() -> Self {
         // The embedded file is checked by a unit test; failing here is a build defect.
         Self::from_toml_str(KR500_2MT_TOML, "<embedded kr500-2mt.toml>")
@@ -181,6 +184,7 @@ impl RobotModel {
     }
 
     /// Reads and validates a model file.
+    #[cfg(feature = "model-file")]
     pub fn load(path: &Path) -> Result<Self, ModelError> {
         let source_name = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|error| ModelError::Io {
@@ -191,6 +195,7 @@ impl RobotModel {
     }
 
     /// Parses and validates a model from TOML text; `source_name` names it in errors.
+    #[cfg(feature = "model-file")]
     pub fn from_toml_str(text: &str, source_name: &str) -> Result<Self, ModelError> {
         let file: ModelFile = toml::from_str(text).map_err(|e| ModelError::Syntax {
             source_name: source_name.to_string(),

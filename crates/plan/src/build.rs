@@ -5,13 +5,16 @@
 
 use std::collections::BTreeMap;
 use std::fmt;
+#[cfg(feature = "files")]
 use std::path::Path;
+
+#[cfg(feature = "files")]
+use deflection::ModelError;
 use std::str::FromStr;
 
 use bezier::{BezierCurve, FitError, FitOptions, Parametrisation, ParametrisationError};
 use deflection::{
-    AnalysisError, Configuration, KukaPose, ModelError, PoseAnalysis, ProcessWrench, RobotModel,
-    WrenchFrame,
+    AnalysisError, Configuration, KukaPose, PoseAnalysis, ProcessWrench, RobotModel, WrenchFrame,
 };
 use nalgebra::Vector3;
 
@@ -37,6 +40,7 @@ const RANGE_SAMPLES: usize = 1001;
 const RANGE_SAMPLES_PER_SEGMENT: usize = 64;
 
 /// Loads a robot model file, or the embedded KR500-2MT for `None`, with its provenance.
+#[cfg(feature = "files")]
 pub fn load_robot(path: Option<&Path>) -> Result<(RobotModel, RobotInfo), ModelError> {
     match path {
         None => {
@@ -348,6 +352,7 @@ impl PlanOutcome {
 
 /// The paper's plan on the embedded path and model (compensated y, z, B; tolerance 0.01; order
 /// automatic): what `fsw-rsi plan` makes with no arguments.
+#[cfg(feature = "files")]
 pub fn paper_plan() -> Plan {
     let path = PosePath::paper();
     let (robot, info) = load_robot(None).expect("the embedded model is valid");

@@ -1,10 +1,13 @@
 //! Writing output files whole or not at all.
 
+#[cfg(feature = "files")]
 use std::io::Write;
+#[cfg(feature = "files")]
 use std::path::Path;
 
 /// Writes `path` through a temporary file in the same directory, renamed over `path` only once
 /// `fill` has succeeded and the data is flushed: a failure leaves no partial file behind.
+#[cfg(feature = "files")]
 pub fn write_atomically<E>(
     path: &Path,
     fill: impl FnOnce(&mut dyn Write) -> Result<(), E>,
@@ -30,7 +33,7 @@ pub fn write_atomically<E>(
     Ok(())
 }
 
-#[cfg(unix)]
+#[cfg(all(unix, feature = "files"))]
 fn temp_builder() -> tempfile::Builder<'static, 'static> {
     use std::os::unix::fs::PermissionsExt;
     let mut b = tempfile::Builder::new();
@@ -38,7 +41,7 @@ fn temp_builder() -> tempfile::Builder<'static, 'static> {
     b
 }
 
-#[cfg(not(unix))]
+#[cfg(all(not(unix), feature = "files"))]
 fn temp_builder() -> tempfile::Builder<'static, 'static> {
     tempfile::Builder::new()
 }

@@ -502,6 +502,7 @@ impl Plan {
     }
 
     /// Writes the plan as JSON, atomically (no partial file on failure).
+    #[cfg(feature = "files")]
     pub fn save(&self, path: &Path) -> Result<(), crate::file::AtomicWriteError<std::io::Error>> {
         let json = self.to_json();
         crate::file::write_atomically(path, |w| {

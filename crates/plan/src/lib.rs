@@ -27,8 +27,9 @@ pub mod track;
 pub use axis::Axis;
 pub use build::{
     ParamKind, PlanError, PlanOutcome, PlanRequest, ProgramKind, analyse_path, build_plan,
-    load_robot, paper_plan,
 };
+#[cfg(feature = "files")]
+pub use build::{load_robot, paper_plan};
 pub use correction::apply_correction;
 pub use eval::{Correction, PlanEvaluator};
 pub use format::{OrderChoice, Plan, PlanFileError};
