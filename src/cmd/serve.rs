@@ -7,7 +7,7 @@ use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 use anyhow::Context;
 use clap::Args;
 use rsi_server::record::{WireRecorder, session_comment};
-use rsi_server::server::{Direction, Server, apply_realtime};
+use rsi_server::server::{Direction, Runtime, Server, apply_realtime};
 use rsi_server::settings::ServeSettings;
 
 use super::common::{check_recording, parse_socket_addr};
@@ -35,6 +35,11 @@ pub struct ServeArgs {
     /// Do not ask for SCHED_FIFO and mlockall.
     #[arg(long)]
     pub no_realtime: bool,
+    /// Which driver runs the loop: a blocking socket, tokio's current-thread runtime on the
+    /// server thread, or tokio's multi-thread runtime [default: blocking, or the config
+    /// file's `runtime`].
+    #[arg(long, value_enum)]
+    pub runtime: Option<RuntimeArg>,
     /// Record every datagram received and sent as pcapng (Wireshark/tshark open it).
     #[arg(long, value_name = "FILE.pcapng")]
     pub record: Option<PathBuf>,
@@ -59,6 +64,28 @@ pub struct ServeArgs {
     /// limits the plan needs and the warnings, and exit (0 when all is well) without binding.
     #[arg(long)]
     pub check: bool,
+}
+
+/// `--runtime`: the settings' `runtime`.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum RuntimeArg {
+    /// A blocking socket on the server thread.
+    Blocking,
+    /// tokio's current-thread runtime on the (pinned, real-time) server thread.
+    Tokio,
+    /// tokio's multi-thread runtime, the loop driven on the server thread.
+    TokioMulti,
+}
+
+impl RuntimeArg {
+    /// The setting.
+    pub fn runtime(self) -> Runtime {
+        match self {
+            RuntimeArg::Blocking => Runtime::Blocking,
+            RuntimeArg::Tokio => Runtime::Tokio,
+            RuntimeArg::TokioMulti => Runtime::TokioMulti,
+        }
+    }
 }
 
 pub fn load_settings(config: Option<&std::path::Path>) -> anyhow::Result<ServeSettings> {
@@ -87,6 +114,9 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<()> {
     }
     if let Some(o) = args.online {
         settings.online.mode = o.mode();
+    }
+    if let Some(r) = args.runtime {
+        settings.runtime = r.runtime();
     }
     if args.no_realtime {
         settings.realtime.fifo_priority = 0;
@@ -119,6 +149,7 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<()> {
     }
     tracing::info!(
         plan = %plan_sha256,
+        runtime = %options.runtime,
         mode = match engine.mode {
             rsi_proto::engine::CorrectionMode::Absolute => "absolute",
             rsi_proto::engine::CorrectionMode::Relative => "relative",
@@ -363,6 +394,7 @@ fn check_report(
                 "port": session.ethernet.port(),
             },
             "listen": settings.listen.to_string(),
+            "runtime": settings.runtime,
             "controller": settings.controller,
             "envelope": {
                 "mode": engine.mode,
@@ -410,8 +442,8 @@ fn check_report(
         session.ethernet.port()
     );
     println!(
-        "listen {}, controller {}",
-        settings.listen, settings.controller
+        "listen {}, controller {}, runtime {}",
+        settings.listen, settings.controller, settings.runtime
     );
     println!(
         "envelope: mode {}, ramp in {} cycles, ramp out {} cycles, restart gap {} cycles",

@@ -82,6 +82,7 @@ fn main() {
                 cpu: None,
             },
             state_file: (with_state != 0).then(|| state_file.clone()),
+            runtime: rsi_server::server::Runtime::default(),
         },
     )
     .expect("bind the server");

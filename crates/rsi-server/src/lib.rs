@@ -1,6 +1,6 @@
 //! rsi-server: the I/O shell around the sans-IO protocol core ([`rsi_proto`]).
 //!
-//! - [`server`]: the blocking UDP loop on a real-time thread;
+//! - [`server`]: the UDP loop on a real-time thread (a blocking socket, or tokio);
 //! - [`settings`]: its configuration file (`config/rsi-server.toml`);
 //! - [`record`]: recording what crosses the wire as pcapng;
 //! - [`replay`]: recorded sessions replayed against the current code.

@@ -1,11 +1,16 @@
-//! The UDP loop around an [`RsiCore`]: one blocking socket on a dedicated thread.
+//! The UDP loop around an [`RsiCore`]: one socket, driven by a blocking thread or by tokio.
 //!
-//! Why blocking and not tokio: one socket, one peer, strictly one reply per datagram. A blocking
-//! `recv_from` on its own thread has nothing between the kernel's wake-up and our code; the
-//! loopback benchmark (`cargo bench -p rsi-server --bench loopback`) compares it with a bare UDP
-//! echo in the same run. Logging is kept off the per-datagram path: counters, a histogram that
-//! does not allocate, and a summary every `summary_interval`; rejected, foreign and ignored
-//! datagrams are logged at most once per `summary_interval` each (the first one at once).
+//! Two drivers of the same loop ([`Runtime`]): a blocking `recv_from` on its own thread
+//! (nothing between the kernel's wake-up and our code), and tokio (the socket's readiness
+//! from tokio's I/O driver, on a current-thread or a multi-thread runtime). Both hand every
+//! datagram to the same code (the private `Shell`: the session core, the state file, the
+//! monitor, the counters and logs), so that they differ only in how they wait and send. The
+//! loopback benchmark (`cargo bench -p rsi-server --bench loopback`) compares them with a bare
+//! UDP echo in the same run; the default is the one that measured better under load
+//! (ARCHITECTURE.md, docs/performance.md). Logging is kept off the per-datagram path:
+//! counters, a histogram that does not allocate, and a summary every `summary_interval`;
+//! rejected, foreign and ignored datagrams are logged at most once per `summary_interval`
+//! each (the first one at once).
 //!
 //! Hardening (docs/hardening.md):
 //! - a session is locked to the address that started it; other addresses are counted as
@@ -50,6 +55,43 @@ impl Default for RealtimeOptions {
     }
 }
 
+/// Which driver runs the loop (`serve --runtime`, the settings' `runtime`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Runtime {
+    /// A blocking socket (`recv_from` with a 20 ms timeout) on the calling thread.
+    #[default]
+    Blocking,
+    /// tokio's current-thread runtime on the calling thread: its I/O driver (epoll) and the
+    /// loop on the one (pinned, real-time) thread.
+    Tokio,
+    /// tokio's multi-thread runtime (a worker per core, its defaults) with the loop driven
+    /// by `block_on` on the calling thread, as `#[tokio::main]` does: the socket's readiness
+    /// comes from the workers' I/O driver. The workers take the settings' SCHED_FIFO priority
+    /// and may run on any CPU.
+    TokioMulti,
+}
+
+impl Runtime {
+    /// Every value, in the order the docs list them.
+    pub const ALL: [Runtime; 3] = [Runtime::Blocking, Runtime::Tokio, Runtime::TokioMulti];
+
+    /// The name in the settings file and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Runtime::Blocking => "blocking",
+            Runtime::Tokio => "tokio",
+            Runtime::TokioMulti => "tokio-multi",
+        }
+    }
+}
+
+impl std::fmt::Display for Runtime {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 /// Settings of the UDP loop. Who the controller is and the session timeout are the session
 /// core's ([`rsi_proto::PeerPolicy`]).
 #[derive(Debug, Clone, PartialEq)]
@@ -64,6 +106,8 @@ pub struct ServerOptions {
     /// that a restarted server resumes the controller's session; `None`: not kept (a
     /// restarted server starts from zero).
     pub state_file: Option<PathBuf>,
+    /// Which driver runs the loop.
+    pub runtime: Runtime,
 }
 
 impl Default for ServerOptions {
@@ -73,6 +117,7 @@ impl Default for ServerOptions {
             summary_interval: Duration::from_secs(10),
             realtime: RealtimeOptions::default(),
             state_file: None,
+            runtime: Runtime::default(),
         }
     }
 }
@@ -91,6 +136,9 @@ pub enum ServerError {
     /// Receiving failed for a reason other than a timeout.
     #[error("receive failed: {0}")]
     Receive(std::io::Error),
+    /// The tokio runtime could not be built.
+    #[error("cannot start the tokio runtime: {0}")]
+    Runtime(std::io::Error),
     /// The state file cannot be opened or read.
     #[error("{}: cannot use the state file: {error}", path.display())]
     StateFile {
@@ -146,6 +194,8 @@ pub struct ServerSummary {
     pub turnaround: Turnaround,
     /// How a stop request ended, if there was one.
     pub stop: Option<StopOutcome>,
+    /// The driver that ran the loop.
+    pub runtime: Runtime,
 }
 
 /// How a stop request ended.
@@ -220,8 +270,8 @@ impl std::fmt::Display for ServerSummary {
         )?;
         write!(
             f,
-            "turnaround receive->send: min {:.1} µs, median {:.1} µs, p99 {:.1} µs, max {:.1} µs ({} replies)",
-            t.min_us, t.median_us, t.p99_us, t.max_us, t.count
+            "turnaround receive->send: min {:.1} µs, median {:.1} µs, p99 {:.1} µs, max {:.1} µs ({} replies, {} loop)",
+            t.min_us, t.median_us, t.p99_us, t.max_us, t.count, self.runtime
         )?;
         if let Some(stop) = &self.stop {
             if stop.ramped_out {
@@ -429,7 +479,8 @@ impl Server {
     /// The loop only receives, hands the datagram to the session core with the time and the
     /// sender, sends the reply, writes the state file, logs and counts: every decision (who
     /// the controller is, when a session ended, when a plan takes effect, what to answer) is
-    /// the core's.
+    /// the core's. Which driver receives and sends is [`ServerOptions::runtime`]; both drive
+    /// the same per-datagram code.
     ///
     /// `shutdown` counts stop requests: the first starts the ramp-out (logged with the value it
     /// starts from); the loop ends when the correction is back at zero, when no controller is
@@ -449,199 +500,446 @@ impl Server {
     /// with the loop's [`Counts`], and the counts alone after a datagram that got no reply and
     /// after a timeout. Each is a fixed number of atomic stores into memory allocated before
     /// the loop: no allocation, no lock, no system call, never waiting for a reader.
+    ///
+    /// With [`Runtime::Tokio`] and [`Runtime::TokioMulti`] the loop is a future driven to
+    /// completion on the calling thread (`block_on`), which keeps the real-time settings the
+    /// caller gave it; see [`Runtime`] for where the socket's readiness is polled.
     pub fn run_with_monitor<S: StopSignal + ?Sized>(
-        mut self,
+        self,
         shutdown: &S,
-        mut monitor: Option<&mut Publisher>,
-        mut on_datagram: impl FnMut(Direction, SocketAddr, &[u8], Instant),
+        monitor: Option<&mut Publisher>,
+        on_datagram: impl FnMut(Direction, SocketAddr, &[u8], Instant),
     ) -> Result<ServerSummary, ServerError> {
-        let mut buf = vec![0u8; 65536];
-        let mut out: Vec<u8> = Vec::with_capacity(65536);
+        let Server {
+            socket,
+            core,
+            options,
+            state,
+            state_loaded,
+            swaps_tx: _,
+            swaps_rx,
+        } = self;
+        let runtime = options.runtime;
+        let shell = Shell::new(core, state, state_loaded, swaps_rx, monitor, &options);
+        match runtime {
+            Runtime::Blocking => run_blocking(&socket, shell, shutdown, on_datagram),
+            Runtime::Tokio | Runtime::TokioMulti => {
+                let rt = if runtime == Runtime::Tokio {
+                    tokio::runtime::Builder::new_current_thread()
+                        .enable_io()
+                        .enable_time()
+                        .build()
+                } else {
+                    let fifo_priority = options.realtime.fifo_priority;
+                    tokio::runtime::Builder::new_multi_thread()
+                        .enable_io()
+                        .enable_time()
+                        .thread_name("rsi-tokio")
+                        .on_thread_start(move || worker_realtime(fifo_priority))
+                        .build()
+                }
+                .map_err(ServerError::Runtime)?;
+                rt.block_on(async move {
+                    socket.set_nonblocking(true).map_err(ServerError::Receive)?;
+                    let socket =
+                        tokio::net::UdpSocket::from_std(socket).map_err(ServerError::Receive)?;
+                    run_tokio(&socket, shell, shutdown, on_datagram).await
+                })
+            }
+        }
+    }
+}
+
+/// The multi-thread runtime's workers: the settings' SCHED_FIFO priority, any CPU. A thread
+/// inherits its creator's scheduler and affinity, and the runtime is built on the server
+/// thread, which the caller may have pinned: the workers are unpinned here.
+fn worker_realtime(fifo_priority: i32) {
+    for w in apply_realtime(&RealtimeOptions {
+        fifo_priority,
+        lock_memory: false,
+        cpu: None,
+    }) {
+        tracing::warn!("tokio worker: {w}");
+    }
+    #[cfg(target_os = "linux")]
+    {
+        // SAFETY: sysconf takes a constant; set is a zeroed cpu_set_t, CPU_SET writes within
+        // it (bounded by CPU_SETSIZE); pid 0 = this thread.
+        let r = unsafe {
+            let online = libc::sysconf(libc::_SC_NPROCESSORS_ONLN).max(1) as usize;
+            let mut set: libc::cpu_set_t = std::mem::zeroed();
+            for cpu in 0..online.min(libc::CPU_SETSIZE as usize) {
+                libc::CPU_SET(cpu, &mut set);
+            }
+            libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set)
+        };
+        if r != 0 {
+            tracing::warn!(
+                "tokio worker: cannot allow all CPUs ({})",
+                std::io::Error::last_os_error()
+            );
+        }
+    }
+}
+
+/// The blocking driver: `recv_from` with a [`POLL`] timeout, `send_to`.
+fn run_blocking<S: StopSignal + ?Sized>(
+    socket: &UdpSocket,
+    mut shell: Shell<'_>,
+    shutdown: &S,
+    mut on_datagram: impl FnMut(Direction, SocketAddr, &[u8], Instant),
+) -> Result<ServerSummary, ServerError> {
+    let mut buf = vec![0u8; 65536];
+    while shell.before_receive(shutdown, &mut on_datagram) {
+        let (n, from) = match socket.recv_from(&mut buf) {
+            Ok(r) => r,
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) =>
+            {
+                shell.idle();
+                continue;
+            }
+            // ICMP port unreachable from a previous reply shows up here on Linux.
+            Err(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => continue,
+            Err(e) => return Err(ServerError::Receive(e)),
+        };
+        let t0 = Instant::now();
+        if let Some(reply) = shell.received(&buf[..n], from, t0, &mut on_datagram) {
+            let sent = socket.send_to(&shell.out, reply.to);
+            shell.sent(reply, sent.is_ok(), &mut on_datagram);
+        }
+        shell.after_datagram();
+    }
+    Ok(shell.finish())
+}
+
+/// The tokio driver: the socket's readiness and a [`POLL`] timer (re-armed by every
+/// datagram, as the blocking socket's timeout is) polled together, then `send_to`.
+async fn run_tokio<S: StopSignal + ?Sized>(
+    socket: &tokio::net::UdpSocket,
+    mut shell: Shell<'_>,
+    shutdown: &S,
+    mut on_datagram: impl FnMut(Direction, SocketAddr, &[u8], Instant),
+) -> Result<ServerSummary, ServerError> {
+    use std::future::Future;
+    use std::task::Poll;
+    let mut buf = vec![0u8; 65536];
+    let mut tick = std::pin::pin!(tokio::time::sleep(POLL));
+    while shell.before_receive(shutdown, &mut on_datagram) {
+        let got = std::future::poll_fn(|cx| {
+            let mut read = tokio::io::ReadBuf::new(&mut buf);
+            if let Poll::Ready(r) = socket.poll_recv_from(cx, &mut read) {
+                let n = read.filled().len();
+                return Poll::Ready(Some(r.map(|from| (n, from))));
+            }
+            match tick.as_mut().poll(cx) {
+                Poll::Ready(()) => Poll::Ready(None),
+                Poll::Pending => Poll::Pending,
+            }
+        })
+        .await;
+        tick.as_mut().reset(tokio::time::Instant::now() + POLL);
+        let (n, from) = match got {
+            Some(Ok(r)) => r,
+            None => {
+                shell.idle();
+                continue;
+            }
+            // ICMP port unreachable from a previous reply shows up here on Linux.
+            Some(Err(e)) if e.kind() == std::io::ErrorKind::ConnectionRefused => continue,
+            Some(Err(e)) => return Err(ServerError::Receive(e)),
+        };
+        let t0 = Instant::now();
+        if let Some(reply) = shell.received(&buf[..n], from, t0, &mut on_datagram) {
+            let sent = socket.send_to(&shell.out, reply.to).await;
+            shell.sent(reply, sent.is_ok(), &mut on_datagram);
+        }
+        shell.after_datagram();
+    }
+    Ok(shell.finish())
+}
+
+/// A reply the session core wrote into [`Shell::out`], for the driver to send.
+#[derive(Debug, Clone, Copy)]
+struct PendingReply {
+    to: SocketAddr,
+    ipoc: u64,
+    output: rsi_proto::CycleOutput,
+    degraded: bool,
+    received_at: Instant,
+}
+
+/// Everything of the loop but the socket: the session core, the state file, plan swaps,
+/// the monitor, counters, the turnaround histogram and the logs. The drivers (blocking and
+/// tokio) only receive and send; every datagram goes through the same calls:
+/// [`Shell::before_receive`], then [`Shell::received`] (and [`Shell::sent`] when it asked for
+/// a reply) and [`Shell::after_datagram`], or [`Shell::idle`] when none came for [`POLL`].
+#[derive(Debug)]
+struct Shell<'m> {
+    core: RsiCore,
+    state: Option<std::fs::File>,
+    swaps_rx: Receiver<PlanSwap>,
+    monitor: Option<&'m mut Publisher>,
+    /// The reply being sent (reused: no allocation per cycle).
+    out: Vec<u8>,
+    hist: Histogram<u64>,
+    summary: ServerSummary,
+    logs: Logs,
+    interval: Duration,
+    epoch: Instant,
+    last_summary: Instant,
+    stopping: bool,
+    aborted: bool,
+    /// Whether the current datagram's record went to the monitor.
+    published: bool,
+    /// The flags of the last cycle answered, for the session state the monitor shows.
+    last_flags: rsi_proto::CycleFlags,
+}
+
+impl<'m> Shell<'m> {
+    fn new(
+        core: RsiCore,
+        state: Option<std::fs::File>,
+        state_loaded: bool,
+        swaps_rx: Receiver<PlanSwap>,
+        monitor: Option<&'m mut Publisher>,
+        options: &ServerOptions,
+    ) -> Self {
         let mut hist = Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 3)
             .expect("valid histogram bounds");
         hist.auto(false);
-        let mut summary = ServerSummary {
-            state_loaded: self.state_loaded,
-            ..ServerSummary::default()
-        };
-        let mut logs = Logs::default();
-        let interval = self.options.summary_interval;
-        let epoch = Instant::now();
-        let stamp = |t: Instant| Timestamp::from_duration(t.saturating_duration_since(epoch));
-        let mut last_summary = Instant::now();
-        let mut stopping = false;
-        let mut aborted = false;
-        // The flags of the last cycle answered, for the session state the monitor shows.
-        let mut last_flags = rsi_proto::CycleFlags::default();
-        loop {
-            let requests = shutdown.requests();
-            if requests >= 1 && !stopping {
-                stopping = true;
-                self.core.request_stop(stamp(Instant::now()));
-                if let Some(peer) = self.core.peer() {
-                    on_datagram(Direction::StopRequested, peer, &[], Instant::now());
-                    tracing::info!(
-                        ramp_out_cycles = self.core.engine().config().ramp_out_cycles,
-                        "stop requested: ramping out from {} (a second stop request ends at once)",
-                        format_correction(&self.core.last_sent())
-                    );
-                }
-            }
-            if stopping && requests >= 2 {
-                aborted = true;
-                tracing::warn!(
-                    "second stop request: ending now, without finishing the ramp-out; the controller may hold {}",
+        Self {
+            core,
+            state,
+            swaps_rx,
+            monitor,
+            out: Vec::with_capacity(65536),
+            hist,
+            summary: ServerSummary {
+                state_loaded,
+                runtime: options.runtime,
+                ..ServerSummary::default()
+            },
+            logs: Logs::default(),
+            interval: options.summary_interval,
+            epoch: Instant::now(),
+            last_summary: Instant::now(),
+            stopping: false,
+            aborted: false,
+            published: false,
+            last_flags: rsi_proto::CycleFlags::default(),
+        }
+    }
+
+    fn stamp(&self, t: Instant) -> Timestamp {
+        Timestamp::from_duration(t.saturating_duration_since(self.epoch))
+    }
+
+    /// Before each receive: stop requests, the end of a stop, plan swaps. False: end the loop.
+    fn before_receive<S: StopSignal + ?Sized>(
+        &mut self,
+        shutdown: &S,
+        on_datagram: &mut impl FnMut(Direction, SocketAddr, &[u8], Instant),
+    ) -> bool {
+        let requests = shutdown.requests();
+        if requests >= 1 && !self.stopping {
+            self.stopping = true;
+            self.core.request_stop(self.stamp(Instant::now()));
+            if let Some(peer) = self.core.peer() {
+                on_datagram(Direction::StopRequested, peer, &[], Instant::now());
+                tracing::info!(
+                    ramp_out_cycles = self.core.engine().config().ramp_out_cycles,
+                    "stop requested: ramping out from {} (a second stop request ends at once)",
                     format_correction(&self.core.last_sent())
                 );
-                break;
             }
-            if stopping && self.core.finished(stamp(Instant::now())) {
-                break;
-            }
-            while let Ok(swap) = self.swaps_rx.try_recv() {
-                self.core.offer_plan(swap);
-            }
-            let (n, from) = match self.socket.recv_from(&mut buf) {
-                Ok(r) => r,
-                Err(e)
-                    if matches!(
-                        e.kind(),
-                        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-                    ) =>
+        }
+        if self.stopping && requests >= 2 {
+            self.aborted = true;
+            tracing::warn!(
+                "second stop request: ending now, without finishing the ramp-out; the controller may hold {}",
+                format_correction(&self.core.last_sent())
+            );
+            return false;
+        }
+        if self.stopping && self.core.finished(self.stamp(Instant::now())) {
+            return false;
+        }
+        while let Ok(swap) = self.swaps_rx.try_recv() {
+            self.core.offer_plan(swap);
+        }
+        true
+    }
+
+    /// No datagram for [`POLL`]: the session timeout, the monitor's counts, logs.
+    fn idle(&mut self) {
+        self.core.handle_timeout(self.stamp(Instant::now()));
+        if let Some(m) = self.monitor.as_deref() {
+            m.set_counts(&self.monitor_counts());
+        }
+        self.log_periodic();
+    }
+
+    /// A datagram received at `t0`: handled by the core; a reply to send (in [`Shell::out`])
+    /// when the core wrote one.
+    fn received(
+        &mut self,
+        data: &[u8],
+        from: SocketAddr,
+        t0: Instant,
+        on_datagram: &mut impl FnMut(Direction, SocketAddr, &[u8], Instant),
+    ) -> Option<PendingReply> {
+        self.published = false;
+        self.summary.received += 1;
+        let handled = self.core.handle(self.stamp(t0), from, data, &mut self.out);
+        if !matches!(handled, Handled::Foreign) {
+            on_datagram(Direction::FromController, from, data, t0);
+        }
+        let interval = self.interval;
+        match handled {
+            Handled::Reply {
+                ipoc,
+                output,
+                degraded,
+            } => {
+                if let Some(file) = &self.state
+                    && let Some(snap) = self.core.snapshot()
+                    && let Err(e) = file.write_all_at(&encode_state(&snap), 0)
                 {
-                    self.core.handle_timeout(stamp(Instant::now()));
-                    if let Some(m) = monitor.as_deref() {
-                        m.set_counts(&self.monitor_counts(summary.replied, &last_flags));
+                    self.summary.state_write_errors += 1;
+                    if let Some(held) = self.logs.state.ready(interval) {
+                        tracing::warn!(error = %e, not_logged_before = held, "state file write failed");
                     }
-                    self.log_events();
-                    if last_summary.elapsed() >= interval {
-                        last_summary = Instant::now();
-                        summary.fill_from(&self.core);
-                        log_summary(&self.core, &summary);
-                    }
-                    continue;
                 }
-                // ICMP port unreachable from a previous reply shows up here on Linux.
-                Err(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => continue,
-                Err(e) => return Err(ServerError::Receive(e)),
-            };
-            let t0 = Instant::now();
-            summary.received += 1;
-            let handled = self.core.handle(stamp(t0), from, &buf[..n], &mut out);
-            if !matches!(handled, Handled::Foreign) {
-                on_datagram(Direction::FromController, from, &buf[..n], t0);
-            }
-            let mut published = false;
-            match handled {
-                Handled::Reply {
+                if output.flags.new_session {
+                    log_session_start(&output.flags, &self.core, from);
+                }
+                return Some(PendingReply {
+                    to: from,
                     ipoc,
                     output,
                     degraded,
-                } => {
-                    if let Some(file) = &self.state
-                        && let Some(snap) = self.core.snapshot()
-                        && let Err(e) = file.write_all_at(&encode_state(&snap), 0)
-                    {
-                        summary.state_write_errors += 1;
-                        if let Some(held) = logs.state.ready(interval) {
-                            tracing::warn!(error = %e, not_logged_before = held, "state file write failed");
-                        }
-                    }
-                    if output.flags.new_session {
-                        log_session_start(&output.flags, &self.core, from);
-                    }
-                    match self.socket.send_to(&out, from) {
-                        Ok(_) => {
-                            let t1 = Instant::now();
-                            summary.replied += 1;
-                            let turnaround_ns = ((t1 - t0).as_nanos() as u64).max(1);
-                            let _ = hist.record(turnaround_ns);
-                            on_datagram(Direction::ToController, from, &out, t1);
-                            last_flags = output.flags;
-                            if let Some(m) = monitor.as_deref_mut() {
-                                let record =
-                                    self.monitor_record(ipoc, &output, degraded, turnaround_ns);
-                                m.publish(
-                                    &record,
-                                    &self.monitor_counts(summary.replied, &last_flags),
-                                );
-                                published = true;
-                            }
-                        }
-                        Err(_) => summary.send_errors += 1,
-                    }
-                }
-                Handled::NoReplyExpected { .. } => {}
-                Handled::Foreign => {
-                    if let Some(held) = logs.foreign.ready(interval) {
-                        tracing::warn!(
-                            from = %from,
-                            session = ?self.core.peer(),
-                            not_logged_before = held,
-                            total = self.core.counters().foreign,
-                            "datagram from a foreign address dropped (session untouched)"
-                        );
-                    }
-                }
-                Handled::Ignored { ipoc, reason } => {
-                    if let Some(held) = logs.ignored.ready(interval) {
-                        let why = match reason {
-                            Ignored::Stale => {
-                                "telegram older than the session's last one (reordered or late): not answered"
-                            }
-                            Ignored::Unconfirmed => {
-                                "IPOC jump: not answered until the next telegram confirms a controller restart"
-                            }
-                        };
-                        let c = self.core.counters();
-                        tracing::warn!(
-                            ipoc,
-                            not_logged_before = held,
-                            total = c.ignored_stale + c.ignored_unconfirmed,
-                            "{why}"
-                        );
-                    }
-                }
-                Handled::Rejected(e) => {
-                    if let Some(held) = logs.rejected.ready(interval) {
-                        tracing::warn!(
-                            from = %from,
-                            bytes = n,
-                            error = %e,
-                            not_logged_before = held,
-                            total = self.core.counters().rejected,
-                            "datagram rejected (no reply, session untouched)"
-                        );
-                    }
-                }
-                Handled::WriteFailed(e) => {
-                    tracing::error!(error = %e, "reply could not be written (none sent)");
+                    received_at: t0,
+                });
+            }
+            Handled::NoReplyExpected { .. } => {}
+            Handled::Foreign => {
+                if let Some(held) = self.logs.foreign.ready(interval) {
+                    tracing::warn!(
+                        from = %from,
+                        session = ?self.core.peer(),
+                        not_logged_before = held,
+                        total = self.core.counters().foreign,
+                        "datagram from a foreign address dropped (session untouched)"
+                    );
                 }
             }
-            if !published && let Some(m) = monitor.as_deref() {
-                m.set_counts(&self.monitor_counts(summary.replied, &last_flags));
+            Handled::Ignored { ipoc, reason } => {
+                if let Some(held) = self.logs.ignored.ready(interval) {
+                    let why = match reason {
+                        Ignored::Stale => {
+                            "telegram older than the session's last one (reordered or late): not answered"
+                        }
+                        Ignored::Unconfirmed => {
+                            "IPOC jump: not answered until the next telegram confirms a controller restart"
+                        }
+                    };
+                    let c = self.core.counters();
+                    tracing::warn!(
+                        ipoc,
+                        not_logged_before = held,
+                        total = c.ignored_stale + c.ignored_unconfirmed,
+                        "{why}"
+                    );
+                }
             }
-            self.log_events();
-            if last_summary.elapsed() >= interval {
-                last_summary = Instant::now();
-                summary.fill_from(&self.core);
-                log_summary(&self.core, &summary);
+            Handled::Rejected(e) => {
+                if let Some(held) = self.logs.rejected.ready(interval) {
+                    tracing::warn!(
+                        from = %from,
+                        bytes = data.len(),
+                        error = %e,
+                        not_logged_before = held,
+                        total = self.core.counters().rejected,
+                        "datagram rejected (no reply, session untouched)"
+                    );
+                }
+            }
+            Handled::WriteFailed(e) => {
+                tracing::error!(error = %e, "reply could not be written (none sent)");
             }
         }
-        if let Some(m) = monitor.as_deref() {
-            let mut counts = self.monitor_counts(summary.replied, &last_flags);
-            if stopping {
+        None
+    }
+
+    /// The reply was sent (`ok`) or its send failed.
+    fn sent(
+        &mut self,
+        reply: PendingReply,
+        ok: bool,
+        on_datagram: &mut impl FnMut(Direction, SocketAddr, &[u8], Instant),
+    ) {
+        if !ok {
+            self.summary.send_errors += 1;
+            return;
+        }
+        let t1 = Instant::now();
+        self.summary.replied += 1;
+        let turnaround_ns = ((t1 - reply.received_at).as_nanos() as u64).max(1);
+        let _ = self.hist.record(turnaround_ns);
+        on_datagram(Direction::ToController, reply.to, &self.out, t1);
+        self.last_flags = reply.output.flags;
+        if self.monitor.is_some() {
+            let record =
+                self.monitor_record(reply.ipoc, &reply.output, reply.degraded, turnaround_ns);
+            let counts = self.monitor_counts();
+            if let Some(m) = self.monitor.as_deref_mut() {
+                m.publish(&record, &counts);
+                self.published = true;
+            }
+        }
+    }
+
+    /// After every datagram: the monitor's counts (when no record carried them), logs.
+    fn after_datagram(&mut self) {
+        if !self.published
+            && let Some(m) = self.monitor.as_deref()
+        {
+            m.set_counts(&self.monitor_counts());
+        }
+        self.log_periodic();
+    }
+
+    /// The core's events and, every summary interval, a summary line.
+    fn log_periodic(&mut self) {
+        self.log_events();
+        if self.last_summary.elapsed() >= self.interval {
+            self.last_summary = Instant::now();
+            self.summary.fill_from(&self.core);
+            log_summary(&self.core, &self.summary);
+        }
+    }
+
+    /// The loop has ended: the monitor's last counts, the stop's outcome, the summary.
+    fn finish(self) -> ServerSummary {
+        if let Some(m) = self.monitor.as_deref() {
+            let mut counts = self.monitor_counts();
+            if self.stopping {
                 counts.state = SessionState::Stopped;
             }
             m.set_counts(&counts);
         }
+        let mut summary = self.summary;
         summary.fill_from(&self.core);
-        if stopping {
+        if self.stopping {
             let last_sent = self.core.last_sent();
-            let ramped_out = !aborted && last_sent.all(|v| *v == 0.0);
+            let ramped_out = !self.aborted && last_sent.all(|v| *v == 0.0);
             if ramped_out {
                 tracing::info!("stop: the correction ramped out to zero");
-            } else if !aborted {
+            } else if !self.aborted {
                 tracing::warn!(
                     "stop: the controller stopped answering before the ramp-out ended; it may hold {}",
                     format_correction(&last_sent)
@@ -649,10 +947,11 @@ impl Server {
             }
             summary.stop = Some(StopOutcome {
                 ramped_out,
-                aborted,
+                aborted: self.aborted,
                 last_sent,
             });
         }
+        let hist = &self.hist;
         summary.turnaround = if hist.is_empty() {
             Turnaround::default()
         } else {
@@ -665,7 +964,7 @@ impl Server {
                 max_us: us(hist.max()),
             }
         };
-        Ok(summary)
+        summary
     }
 
     /// The monitor's record of a cycle answered: what the engine read of the telegram (the
@@ -693,11 +992,14 @@ impl Server {
     }
 
     /// The loop's counters and session state as the monitor shows them.
-    fn monitor_counts(&self, replied: u64, last_flags: &rsi_proto::CycleFlags) -> Counts {
-        let state =
-            SessionState::from_core(self.core.session_active(), last_flags, self.core.stopped());
+    fn monitor_counts(&self) -> Counts {
+        let state = SessionState::from_core(
+            self.core.session_active(),
+            &self.last_flags,
+            self.core.stopped(),
+        );
         Counts::from_core(
-            replied,
+            self.summary.replied,
             self.core.counters(),
             self.core.engine().counters(),
             state,

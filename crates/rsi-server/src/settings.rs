@@ -11,7 +11,7 @@ use rsi_proto::{
 };
 use serde::Deserialize;
 
-use crate::server::{RealtimeOptions, ServerOptions};
+use crate::server::{RealtimeOptions, Runtime, ServerOptions};
 
 /// Why the configuration file is unusable.
 #[derive(Debug, thiserror::Error)]
@@ -158,6 +158,9 @@ pub struct ServeSettings {
     pub envelope: Envelope,
     /// `[realtime]`.
     pub realtime: RealtimeSettings,
+    /// Which driver runs the loop: `blocking`, `tokio` (current-thread runtime on the
+    /// server thread) or `tokio-multi` (the multi-thread runtime).
+    pub runtime: Runtime,
     /// `[online]`: on-line compensation from a force/torque sensor.
     pub online: rsi_proto::online::OnlineSettings,
     /// The robot model file (the planner's: kinematics and joint stiffness), for on-line
@@ -190,6 +193,7 @@ impl Default for ServeSettings {
             protocol: CoreConfig::default(),
             envelope: Envelope::default(),
             realtime: RealtimeSettings::default(),
+            runtime: d.runtime,
             online: rsi_proto::online::OnlineSettings::default(),
             robot: None,
             record: None,
@@ -272,6 +276,7 @@ impl ServeSettings {
                 cpu: self.realtime.cpu,
             },
             state_file: self.state_file.clone(),
+            runtime: self.runtime,
         }
     }
 

@@ -1,10 +1,12 @@
 //! The hostile inputs that need a socket (issue 6): oversized datagrams up to 64 KiB, a foreign
 //! address, a burst of 10,000 datagrams, over UDP on loopback to the server loop. The contents
 //! are checked on the session core in process (crates/rsi-proto/tests/proto/hostile.rs).
-//! And the loop with the live monitor on: no allocation per cycle on the server thread.
+//! And the loop with the live monitor on: no allocation per cycle on the server thread. The
+//! drivers (blocking, tokio current-thread, tokio multi-thread) answer alike: the same bytes
+//! as the session core in process, a resent IPOC, a session timeout and a ramp-out.
 
 use std::net::{SocketAddr, UdpSocket};
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
 use std::sync::{Arc, OnceLock};
 use std::time::Duration;
 
@@ -13,7 +15,9 @@ use rsi_proto::engine::EngineConfig;
 use rsi_proto::protocol::{EthernetConfig, Root};
 use rsi_proto::session::{CoreConfig, RsiCore};
 use rsi_proto::{ControllerFilter, PeerPolicy, Timestamp};
-use rsi_server::server::{Direction, RealtimeOptions, Server, ServerOptions, ServerSummary};
+use rsi_server::server::{
+    Direction, RealtimeOptions, Runtime, Server, ServerOptions, ServerSummary,
+};
 
 #[global_allocator]
 static ALLOC: test_support::CountingAllocator = test_support::CountingAllocator;
@@ -67,7 +71,11 @@ struct Running {
 }
 
 fn serve(controller: ControllerFilter) -> Running {
-    let server = bind(controller);
+    serve_on(controller, Runtime::Blocking)
+}
+
+fn serve_on(controller: ControllerFilter, runtime: Runtime) -> Running {
+    let server = bind_on(controller, runtime);
     let addr = server.local_addr().unwrap();
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
@@ -75,8 +83,8 @@ fn serve(controller: ControllerFilter) -> Running {
     Running { addr, stop, thread }
 }
 
-/// A server on a free loopback port, no real-time settings.
-fn bind(controller: ControllerFilter) -> Server {
+/// A server on a free loopback port, no real-time settings, driven by `runtime`.
+fn bind_on(controller: ControllerFilter, runtime: Runtime) -> Server {
     let core = new_core().with_policy(PeerPolicy {
         controller,
         session_timeout: Duration::from_millis(500),
@@ -90,6 +98,7 @@ fn bind(controller: ControllerFilter) -> Server {
                 lock_memory: false,
                 cpu: None,
             },
+            runtime,
             ..ServerOptions::default()
         },
     )
@@ -121,7 +130,18 @@ fn socket_on(ip: &str) -> UdpSocket {
 
 #[test]
 fn oversized_datagrams_up_to_64_kib() {
-    let server = serve(ControllerFilter::Any);
+    // Every driver, at once (each waits 300 ms for a reply that must not come).
+    let runs: Vec<_> = Runtime::ALL
+        .into_iter()
+        .map(|r| std::thread::spawn(move || oversized_datagrams_on(r)))
+        .collect();
+    for r in runs {
+        r.join().unwrap();
+    }
+}
+
+fn oversized_datagrams_on(runtime: Runtime) {
+    let server = serve_on(ControllerFilter::Any, runtime);
     let s = socket();
     let mut buf = vec![0u8; 65_536];
     // The largest UDP payload over IPv4, valid: a telegram padded with unknown elements.
@@ -147,9 +167,10 @@ fn oversized_datagrams_up_to_64_kib() {
     s.recv_from(&mut buf)
         .expect("the next telegram is answered");
     let summary = server.finish();
-    assert_eq!(summary.received, 3);
-    assert_eq!(summary.replied, 2);
-    assert_eq!(summary.rejected, 1);
+    assert_eq!(summary.runtime, runtime);
+    assert_eq!(summary.received, 3, "{runtime}");
+    assert_eq!(summary.replied, 2, "{runtime}");
+    assert_eq!(summary.rejected, 1, "{runtime}");
 }
 
 #[test]
@@ -302,6 +323,12 @@ fn a_burst_of_ten_thousand_datagrams_in_a_second() {
 /// of 2,000, and every reply is published.
 #[test]
 fn the_server_thread_allocates_nothing_per_cycle_with_the_monitor_on() {
+    for runtime in Runtime::ALL {
+        allocates_nothing_per_cycle_on(runtime);
+    }
+}
+
+fn allocates_nothing_per_cycle_on(runtime: Runtime) {
     const WARM_UP: u64 = 200;
     const CYCLES: u64 = 2_000;
     assert!(
@@ -319,7 +346,7 @@ fn the_server_thread_allocates_nothing_per_cycle_with_the_monitor_on() {
     )
     .unwrap();
     let http = mon.local_addr().unwrap();
-    let server = bind(ControllerFilter::Any);
+    let server = bind_on(ControllerFilter::Any, runtime);
     let addr = server.local_addr().unwrap();
     let stop = Arc::new(AtomicBool::new(false));
     // Allocations of the server thread at the warm-up's last reply and at the latest reply.
@@ -371,8 +398,99 @@ fn the_server_thread_allocates_nothing_per_cycle_with_the_monitor_on() {
     assert_eq!(
         end - warm,
         0,
-        "the server thread allocated {} times in {} cycles",
+        "{runtime}: the server thread allocated {} times in {} cycles",
         end - warm,
         CYCLES - WARM_UP
     );
+}
+
+/// Every driver answers as the session core does in process, byte for byte: a session ramping
+/// in, the same IPOC resent, a silence longer than the session timeout (the session ends; the
+/// next telegram resumes it) and a stop request (a ramp-out to zero, then the loop ends). The
+/// three run at once, each with its own controller socket.
+#[test]
+fn every_runtime_answers_resends_times_out_and_ramps_out_as_the_core_does() {
+    let runs: Vec<_> = Runtime::ALL
+        .into_iter()
+        .map(|r| std::thread::spawn(move || session_on(r)))
+        .collect();
+    for r in runs {
+        r.join().unwrap();
+    }
+}
+
+fn session_on(runtime: Runtime) {
+    let server = bind_on(ControllerFilter::Any, runtime);
+    let addr = server.local_addr().unwrap();
+    let stop = Arc::new(AtomicU32::new(0));
+    let thread = {
+        let stop = stop.clone();
+        std::thread::spawn(move || server.run(&stop, |_, _, _, _| {}).unwrap())
+    };
+    let controller = socket();
+    let from = controller.local_addr().unwrap();
+    let start = std::time::Instant::now();
+    let now = || Timestamp::from_duration(start.elapsed());
+    let mut reference = new_core().with_policy(PeerPolicy {
+        controller: ControllerFilter::Any,
+        session_timeout: Duration::from_millis(500),
+    });
+    let mut buf = vec![0u8; 65_536];
+    let mut want = Vec::new();
+    let mut k = 0u64;
+    // One telegram to both; the server's reply must be the reference's, byte for byte.
+    let mut exchange = |reference: &mut RsiCore, k: u64, what: &str| -> Option<Vec<u8>> {
+        let t = telegram(IPOC0 + STEP * k, x_at(k));
+        controller.send_to(&t, addr).unwrap();
+        let got = controller
+            .recv_from(&mut buf)
+            .ok()
+            .map(|(n, _)| buf[..n].to_vec());
+        if let Some(got) = &got {
+            reference.handle(now(), from, &t, &mut want);
+            assert_eq!(
+                String::from_utf8_lossy(got),
+                String::from_utf8_lossy(&want),
+                "{runtime}: {what}, cycle {k}"
+            );
+            assert!(got.ends_with(format!("<IPOC>{}</IPOC></Sen>", IPOC0 + STEP * k).as_bytes()));
+        }
+        got
+    };
+    for _ in 0..100 {
+        k += 1;
+        exchange(&mut reference, k, "ramping in").expect("answered");
+    }
+    exchange(&mut reference, k, "the same IPOC resent").expect("a resent IPOC is answered");
+    // Silent for longer than the session timeout: the session ends (and is resumed).
+    std::thread::sleep(Duration::from_millis(700));
+    reference.handle_timeout(now());
+    for _ in 0..20 {
+        k += 1;
+        exchange(&mut reference, k, "after the timeout").expect("answered");
+    }
+    // A stop request; the loop sees it within its 20 ms poll.
+    stop.store(1, Ordering::Relaxed);
+    std::thread::sleep(Duration::from_millis(60));
+    reference.request_stop(now());
+    controller
+        .set_read_timeout(Some(Duration::from_millis(300)))
+        .unwrap();
+    let mut ramp = 0u32;
+    loop {
+        k += 1;
+        if exchange(&mut reference, k, "ramping out").is_none() {
+            break;
+        }
+        ramp += 1;
+    }
+    let summary = thread.join().unwrap();
+    assert_eq!(summary.runtime, runtime);
+    assert_eq!(summary.sessions_timed_out, 1, "{runtime}: {summary}");
+    assert_eq!(summary.engine.resumes, 1, "{runtime}: {summary}");
+    assert_eq!(summary.engine.duplicates, 1, "{runtime}: {summary}");
+    assert!(reference.stopped(), "{runtime}: the reference ramped out");
+    assert_eq!(ramp, engine_config().ramp_out_cycles, "{runtime}");
+    let stop = summary.stop.expect("a stop outcome");
+    assert!(stop.ramped_out && !stop.aborted, "{runtime}: {summary}");
 }
