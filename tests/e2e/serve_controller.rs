@@ -2,7 +2,7 @@
 //! do (issue 11, items 1-3), over real UDP: a controller that comes back on a new source port,
 //! a telegram resent after a missed reply (kuka_experimental and FZI wait 1 s, then resend the
 //! same IPOC with Delay D+1), SIGTERM from systemd, a second signal, a controller that stops
-//! answering during the ramp-out.
+//! answering during the ramp-out. SIGTERM's ramp-out on the tokio driver too (`--runtime`).
 
 use std::net::{SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};
@@ -118,7 +118,13 @@ fn config(dir: &std::path::Path, controller: &str) -> std::path::PathBuf {
 }
 
 fn serve(config: &std::path::Path) -> ServeProcess {
-    ServeProcess::start(&["--json", "--config", config.to_str().unwrap()])
+    serve_with(config, &[])
+}
+
+fn serve_with(config: &std::path::Path, extra: &[&str]) -> ServeProcess {
+    let mut args = vec!["--json", "--config", config.to_str().unwrap()];
+    args.extend_from_slice(extra);
+    ServeProcess::start(&args)
 }
 
 fn json(e: &Ended) -> serde_json::Value {
@@ -253,7 +259,21 @@ fn a_telegram_resent_after_a_second_continues_the_session() {
 #[test]
 fn sigterm_mid_weld_ramps_out_to_zero() {
     let dir = tempfile::tempdir().unwrap();
-    let server = serve(&config(dir.path(), "any"));
+    sigterm_mid_weld(serve(&config(dir.path(), "any")), "blocking");
+}
+
+/// The same on the tokio driver: the settings say `runtime = "tokio-multi"`, `--runtime tokio`
+/// overrides it.
+#[test]
+fn sigterm_mid_weld_ramps_out_to_zero_on_tokio() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = config(dir.path(), "any");
+    let text = std::fs::read_to_string(&path).unwrap();
+    std::fs::write(&path, format!("runtime = \"tokio-multi\"\n{text}")).unwrap();
+    sigterm_mid_weld(serve_with(&path, &["--runtime", "tokio"]), "tokio");
+}
+
+fn sigterm_mid_weld(server: ServeProcess, runtime: &str) {
     let wait = Duration::from_millis(500);
     let mut c = Controller::new(server.addr, 1_000);
     for _ in 0..300 {
@@ -278,6 +298,7 @@ fn sigterm_mid_weld_ramps_out_to_zero() {
     assert!(ramp.len() >= 49, "ramped over {} cycles", ramp.len());
     let v = json(&ended);
     assert_eq!(v["stop"]["ramped_out"], true, "{v}");
+    assert_eq!(v["runtime"], runtime, "{v}");
     assert!(
         ended.stderr.contains("ramping out from"),
         "{}",

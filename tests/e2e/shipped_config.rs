@@ -1,6 +1,7 @@
 //! The shipped configuration files parse and agree with the embedded defaults.
 
 use rsi_proto::protocol::{DEFAULT_ETHERNET_CONFIG_XML, EthernetConfig};
+use rsi_server::server::Runtime;
 use rsi_server::settings::ServeSettings;
 
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
@@ -67,6 +68,26 @@ fn bad_settings_name_the_key() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("listen") && e.contains("line 1"), "{e}");
+    let e = ServeSettings::from_toml_str("runtime = \"async\"\n", "s.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("s.toml") && e.contains("runtime") && e.contains("tokio-multi"),
+        "{e}"
+    );
+}
+
+#[test]
+fn the_runtime_key_names_the_driver() {
+    for (name, want) in [
+        ("blocking", Runtime::Blocking),
+        ("tokio", Runtime::Tokio),
+        ("tokio-multi", Runtime::TokioMulti),
+    ] {
+        let s = ServeSettings::from_toml_str(&format!("runtime = \"{name}\"\n"), "s.toml").unwrap();
+        assert_eq!(s.server_options().runtime, want);
+        assert_eq!(want.to_string(), name);
+    }
 }
 
 /// The example systemd unit: its ExecStart is a valid `fsw-rsi serve` command line, it stops

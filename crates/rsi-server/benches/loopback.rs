@@ -1,10 +1,12 @@
 //! Loopback round trip of `fsw-rsi serve`'s loop against a bare UDP echo, measured in one run
-//! and interleaved sample by sample. Both servers get the real-time treatment `serve` gives
-//! itself (SCHED_FIFO priority 80, pinned to CPU 0, memory locked, through
-//! `rsi_server::server::apply_realtime`); the client, in the controller's place, is SCHED_FIFO
-//! 80 pinned to CPU 1. Cases: back to back and at 4 ms pacing; without a CPU hog, with one on
-//! the servers' core and with one on the client's core (a normal-priority busy loop). Prints
-//! the median, p99, p99.9 and max of both and their ratios (serve over echo).
+//! and interleaved sample by sample, for each of the loop's drivers (`serve --runtime`):
+//! `blocking`, `tokio` (current-thread runtime) and `tokio-multi` (multi-thread runtime, its
+//! workers on the same SCHED_FIFO priority, any CPU). Every server thread gets the real-time
+//! treatment `serve` gives itself (SCHED_FIFO priority 80, pinned to CPU 0, memory locked,
+//! through `rsi_server::server::apply_realtime`); the client, in the controller's place, is
+//! SCHED_FIFO 80 pinned to CPU 1. Cases: back to back and at 4 ms pacing; without a CPU hog,
+//! with one on the servers' core and with one on the client's core (a normal-priority busy
+//! loop). Prints the median, p99, p99.9 and max of each and their ratios to the echo's.
 //!
 //! Run: `cargo bench -p rsi-server --bench loopback` (prints a table; `-- --samples N` to change
 //! the number of samples per case, default 3000 back to back, at most 1500 paced).
@@ -19,7 +21,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use hdrhistogram::Histogram;
-use rsi_server::server::{Server, ServerOptions};
+use rsi_server::server::{Runtime, Server, ServerOptions};
 
 mod common;
 use common::{lock_memory, normal_scheduler, realtime, spawn_hog};
@@ -47,12 +49,13 @@ fn spawn_echo(stop: Arc<AtomicBool>) -> SocketAddr {
     addr
 }
 
-fn spawn_serve(stop: Arc<AtomicBool>) -> SocketAddr {
+fn spawn_serve(stop: Arc<AtomicBool>, runtime: Runtime) -> SocketAddr {
     let core = common::serve_core(Duration::from_secs(3600));
     let server = Server::bind(
         core,
         ServerOptions {
             listen: "127.0.0.1:0".parse().unwrap(),
+            runtime,
             ..ServerOptions::default()
         },
     )
@@ -92,28 +95,38 @@ fn measure(
     pacing: Option<Duration>,
     ipoc: &mut u64,
 ) -> (Stats, Stats) {
+    let mut v = measure_all(sock, &[echo, serve], samples, pacing, ipoc);
+    let s = v.pop().expect("two targets");
+    (v.pop().expect("two targets"), s)
+}
+
+/// Round trips to each of `targets` in turn, sample by sample; the order rotates every sample
+/// so that none always pays the wake-up after a sleep.
+fn measure_all(
+    sock: &UdpSocket,
+    targets: &[SocketAddr],
+    samples: usize,
+    pacing: Option<Duration>,
+    ipoc: &mut u64,
+) -> Vec<Stats> {
     let text = std::str::from_utf8(TELEGRAM).unwrap();
-    let mut he = Histogram::<u64>::new_with_bounds(1, 10_000_000_000, 3).unwrap();
-    let mut hs = he.clone();
-    let (mut lost_e, mut lost_s) = (0, 0);
+    let mut hists =
+        vec![Histogram::<u64>::new_with_bounds(1, 10_000_000_000, 3).unwrap(); targets.len()];
+    let mut lost = vec![0u64; targets.len()];
     let mut buf = vec![0u8; 65536];
     let t0 = Instant::now();
     for k in 0..samples {
         *ipoc += 4;
         let telegram = text.replace("3312758", &ipoc.to_string());
-        // Alternate which goes first, so that neither always pays the wake-up after a sleep.
-        let mut pair = [(echo, &mut he, &mut lost_e), (serve, &mut hs, &mut lost_s)];
-        if k % 2 == 1 {
-            pair.swap(0, 1);
-        }
-        for (target, h, lost) in pair {
+        for j in 0..targets.len() {
+            let i = (j + k) % targets.len();
             let start = Instant::now();
-            sock.send_to(telegram.as_bytes(), target).unwrap();
+            sock.send_to(telegram.as_bytes(), targets[i]).unwrap();
             match sock.recv_from(&mut buf) {
                 Ok(_) => {
-                    let _ = h.record((start.elapsed().as_nanos() as u64).max(1));
+                    let _ = hists[i].record((start.elapsed().as_nanos() as u64).max(1));
                 }
-                Err(_) => *lost += 1,
+                Err(_) => lost[i] += 1,
             }
         }
         if let Some(p) = pacing {
@@ -124,7 +137,7 @@ fn measure(
             }
         }
     }
-    (stats(&he, lost_e), stats(&hs, lost_s))
+    hists.iter().zip(lost).map(|(h, l)| stats(h, l)).collect()
 }
 
 /// Two identical `serve` loops pinned to CPU 0, the second publishing into a live monitor
@@ -286,7 +299,10 @@ fn main() {
     lock_memory();
     let stop = Arc::new(AtomicBool::new(false));
     let echo = spawn_echo(stop.clone());
-    let serve = spawn_serve(stop.clone());
+    let servers: Vec<(Runtime, SocketAddr)> = Runtime::ALL
+        .into_iter()
+        .map(|r| (r, spawn_serve(stop.clone(), r)))
+        .collect();
     // Before this thread pins itself: the monitor's runtime threads are not pinned.
     let monitor_case = spawn_monitor_case(stop.clone());
     realtime(1, FIFO);
@@ -296,15 +312,18 @@ fn main() {
         .unwrap();
     let mut ipoc = 3_312_758u64;
     measure_monitor(monitor_case, &sock, samples, &mut ipoc);
-    // Warm up both paths.
-    measure(&sock, echo, serve, 200, None, &mut ipoc);
+    let mut targets = vec![echo];
+    targets.extend(servers.iter().map(|(_, a)| *a));
+    // Warm up every path.
+    measure_all(&sock, &targets, 200, None, &mut ipoc);
     println!(
-        "loopback round trip, µs (echo and serve SCHED_FIFO {FIFO} on CPU 0, client SCHED_FIFO {FIFO} \
-         on CPU 1, memory locked; {samples} samples each back to back, interleaved)"
+        "loopback round trip, µs (echo and each serve loop SCHED_FIFO {FIFO} on CPU 0, client SCHED_FIFO {FIFO} \
+         on CPU 1, memory locked; {samples} samples each back to back, interleaved; tokio-multi's \
+         workers SCHED_FIFO {FIFO} on any CPU)"
     );
     println!(
-        "{:<30} {:>30} {:>30} {:>24}",
-        "case", "bare echo med/p99/p99.9/max", "serve med/p99/p99.9/max", "ratio med/p99/p99.9/max"
+        "{:<30} {:<12} {:>30} {:>24}",
+        "case", "server", "med/p99/p99.9/max", "ratio to echo"
     );
     let pace = Some(Duration::from_millis(4));
     for (name, pacing, hog) in [
@@ -325,29 +344,38 @@ fn main() {
         } else {
             samples
         };
-        let (e, s) = measure(&sock, echo, serve, n, pacing, &mut ipoc);
+        let all = measure_all(&sock, &targets, n, pacing, &mut ipoc);
         hog_stop.store(true, Ordering::Relaxed);
-        println!(
-            "{:<30} {:>6.1}/{:>6.1}/{:>6.1}/{:>8.1} {:>6.1}/{:>6.1}/{:>6.1}/{:>8.1} {:>5.2}/{:>5.2}/{:>5.2}/{:>5.2}{}",
-            name,
-            e.median,
-            e.p99,
-            e.p999,
-            e.max,
-            s.median,
-            s.p99,
-            s.p999,
-            s.max,
-            s.median / e.median,
-            s.p99 / e.p99,
-            s.p999 / e.p999,
-            s.max / e.max,
-            if e.lost + s.lost > 0 {
-                format!("  lost: echo {} serve {}", e.lost, s.lost)
-            } else {
+        let e = &all[0];
+        let names = std::iter::once("bare echo").chain(servers.iter().map(|(r, _)| r.name()));
+        for (i, (server, s)) in names.zip(&all).enumerate() {
+            let ratios = if i == 0 {
                 String::new()
-            }
-        );
+            } else {
+                format!(
+                    "{:>5.2}/{:>5.2}/{:>5.2}/{:>5.2}",
+                    s.median / e.median,
+                    s.p99 / e.p99,
+                    s.p999 / e.p999,
+                    s.max / e.max
+                )
+            };
+            println!(
+                "{:<30} {:<12} {:>6.1}/{:>6.1}/{:>6.1}/{:>8.1} {:>24}{}",
+                if i == 0 { name } else { "" },
+                server,
+                s.median,
+                s.p99,
+                s.p999,
+                s.max,
+                ratios,
+                if s.lost > 0 {
+                    format!("  lost {}", s.lost)
+                } else {
+                    String::new()
+                }
+            );
+        }
     }
     stop.store(true, Ordering::Relaxed);
 }
