@@ -37,15 +37,18 @@ fn spawn_echo(stop: Arc<AtomicBool>) -> SocketAddr {
     sock.set_read_timeout(Some(Duration::from_millis(20)))
         .unwrap();
     let addr = sock.local_addr().unwrap();
-    std::thread::spawn(move || {
-        realtime(0, FIFO);
-        let mut buf = vec![0u8; 65536];
-        while !stop.load(Ordering::Relaxed) {
-            if let Ok((n, from)) = sock.recv_from(&mut buf) {
-                let _ = sock.send_to(&buf[..n], from);
+    std::thread::Builder::new()
+        .name("echo".into())
+        .spawn(move || {
+            realtime(0, FIFO);
+            let mut buf = vec![0u8; 65536];
+            while !stop.load(Ordering::Relaxed) {
+                if let Ok((n, from)) = sock.recv_from(&mut buf) {
+                    let _ = sock.send_to(&buf[..n], from);
+                }
             }
-        }
-    });
+        })
+        .unwrap();
     addr
 }
 
@@ -61,10 +64,13 @@ fn spawn_serve(stop: Arc<AtomicBool>, runtime: Runtime) -> SocketAddr {
     )
     .unwrap();
     let addr = server.local_addr().unwrap();
-    std::thread::spawn(move || {
-        realtime(0, FIFO);
-        let _ = server.run(&stop, |_, _, _, _| {});
-    });
+    std::thread::Builder::new()
+        .name(format!("serve-{runtime}"))
+        .spawn(move || {
+            realtime(0, FIFO);
+            let _ = server.run(&stop, |_, _, _, _| {});
+        })
+        .unwrap();
     addr
 }
 
@@ -298,6 +304,7 @@ fn main() {
     // Memory locked for the whole process, as `serve` does.
     lock_memory();
     let stop = Arc::new(AtomicBool::new(false));
+    let started = Instant::now();
     let echo = spawn_echo(stop.clone());
     let servers: Vec<(Runtime, SocketAddr)> = Runtime::ALL
         .into_iter()
@@ -377,5 +384,49 @@ fn main() {
             );
         }
     }
+    print_cpu_times(started);
     stop.store(true, Ordering::Relaxed);
+}
+
+/// CPU time (user + system) of the echo's and the loops' threads and of tokio-multi's workers
+/// (`rsi-tokio`) over the run, from /proc/self/task/*/stat: what each driver spends to answer.
+fn print_cpu_times(started: Instant) {
+    let tick = 100.0; // USER_HZ on Linux
+    let mut rows: Vec<(String, f64)> = Vec::new();
+    let Ok(tasks) = std::fs::read_dir("/proc/self/task") else {
+        println!("(no /proc/self/task: CPU times not shown)");
+        return;
+    };
+    for t in tasks.flatten() {
+        let (Ok(comm), Ok(stat)) = (
+            std::fs::read_to_string(t.path().join("comm")),
+            std::fs::read_to_string(t.path().join("stat")),
+        ) else {
+            continue;
+        };
+        let comm = comm.trim().to_string();
+        if !(comm == "echo" || comm.starts_with("serve-") || comm == "rsi-tokio") {
+            continue;
+        }
+        // After the `(comm)` field: state is field 3; utime and stime are fields 14 and 15.
+        let Some(rest) = stat.rsplit_once(')').map(|(_, r)| r) else {
+            continue;
+        };
+        let f: Vec<&str> = rest.split_whitespace().collect();
+        let cpu = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
+        let secs = (cpu(11) + cpu(12)) / tick;
+        match rows.iter_mut().find(|(n, _)| *n == comm) {
+            Some((_, s)) => *s += secs,
+            None => rows.push((comm, secs)),
+        }
+    }
+    rows.sort_by(|a, b| a.0.cmp(&b.0));
+    let wall = started.elapsed().as_secs_f64();
+    println!(
+        "CPU time of the threads over the run ({wall:.0} s): {}",
+        rows.iter()
+            .map(|(n, s)| format!("{n} {s:.2} s"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
 }

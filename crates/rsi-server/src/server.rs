@@ -60,7 +60,6 @@ impl Default for RealtimeOptions {
 #[serde(rename_all = "kebab-case")]
 pub enum Runtime {
     /// A blocking socket (`recv_from` with a 20 ms timeout) on the calling thread.
-    #[default]
     Blocking,
     /// tokio's current-thread runtime on the calling thread: its I/O driver (epoll) and the
     /// loop on the one (pinned, real-time) thread.
@@ -68,7 +67,9 @@ pub enum Runtime {
     /// tokio's multi-thread runtime (a worker per core, its defaults) with the loop driven
     /// by `block_on` on the calling thread, as `#[tokio::main]` does: the socket's readiness
     /// comes from the workers' I/O driver. The workers take the settings' SCHED_FIFO priority
-    /// and may run on any CPU.
+    /// and may run on any CPU. The default: the lowest p99 under load in the loopback bench
+    /// (docs/performance.md).
+    #[default]
     TokioMulti,
 }
 
