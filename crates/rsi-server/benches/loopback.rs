@@ -1,10 +1,12 @@
 //! Loopback round trip of `fsw-rsi serve`'s loop against a bare UDP echo, measured in one run
-//! and interleaved sample by sample. Both servers get the real-time treatment `serve` gives
-//! itself (SCHED_FIFO priority 80, pinned to CPU 0, memory locked, through
-//! `rsi_server::server::apply_realtime`); the client, in the controller's place, is SCHED_FIFO
-//! 80 pinned to CPU 1. Cases: back to back and at 4 ms pacing; without a CPU hog, with one on
-//! the servers' core and with one on the client's core (a normal-priority busy loop). Prints
-//! the median, p99, p99.9 and max of both and their ratios (serve over echo).
+//! and interleaved sample by sample, for each of the loop's drivers (`serve --runtime`):
+//! `blocking`, `tokio` (current-thread runtime) and `tokio-multi` (multi-thread runtime, its
+//! workers on the same SCHED_FIFO priority, any CPU). Every server thread gets the real-time
+//! treatment `serve` gives itself (SCHED_FIFO priority 80, pinned to CPU 0, memory locked,
+//! through `rsi_server::server::apply_realtime`); the client, in the controller's place, is
+//! SCHED_FIFO 80 pinned to CPU 1. Cases: back to back and at 4 ms pacing; without a CPU hog,
+//! with one on the servers' core and with one on the client's core (a normal-priority busy
+//! loop). Prints the median, p99, p99.9 and max of each and their ratios to the echo's.
 //!
 //! Run: `cargo bench -p rsi-server --bench loopback` (prints a table; `-- --samples N` to change
 //! the number of samples per case, default 3000 back to back, at most 1500 paced).
@@ -19,7 +21,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use hdrhistogram::Histogram;
-use rsi_server::server::{Server, ServerOptions};
+use rsi_server::server::{Runtime, Server, ServerOptions};
 
 mod common;
 use common::{lock_memory, normal_scheduler, realtime, spawn_hog};
@@ -35,33 +37,40 @@ fn spawn_echo(stop: Arc<AtomicBool>) -> SocketAddr {
     sock.set_read_timeout(Some(Duration::from_millis(20)))
         .unwrap();
     let addr = sock.local_addr().unwrap();
-    std::thread::spawn(move || {
-        realtime(0, FIFO);
-        let mut buf = vec![0u8; 65536];
-        while !stop.load(Ordering::Relaxed) {
-            if let Ok((n, from)) = sock.recv_from(&mut buf) {
-                let _ = sock.send_to(&buf[..n], from);
+    std::thread::Builder::new()
+        .name("echo".into())
+        .spawn(move || {
+            realtime(0, FIFO);
+            let mut buf = vec![0u8; 65536];
+            while !stop.load(Ordering::Relaxed) {
+                if let Ok((n, from)) = sock.recv_from(&mut buf) {
+                    let _ = sock.send_to(&buf[..n], from);
+                }
             }
-        }
-    });
+        })
+        .unwrap();
     addr
 }
 
-fn spawn_serve(stop: Arc<AtomicBool>) -> SocketAddr {
+fn spawn_serve(stop: Arc<AtomicBool>, runtime: Runtime) -> SocketAddr {
     let core = common::serve_core(Duration::from_secs(3600));
     let server = Server::bind(
         core,
         ServerOptions {
             listen: "127.0.0.1:0".parse().unwrap(),
+            runtime,
             ..ServerOptions::default()
         },
     )
     .unwrap();
     let addr = server.local_addr().unwrap();
-    std::thread::spawn(move || {
-        realtime(0, FIFO);
-        let _ = server.run(&stop, |_, _, _, _| {});
-    });
+    std::thread::Builder::new()
+        .name(format!("serve-{runtime}"))
+        .spawn(move || {
+            realtime(0, FIFO);
+            let _ = server.run(&stop, |_, _, _, _| {});
+        })
+        .unwrap();
     addr
 }
 
@@ -92,28 +101,38 @@ fn measure(
     pacing: Option<Duration>,
     ipoc: &mut u64,
 ) -> (Stats, Stats) {
+    let mut v = measure_all(sock, &[echo, serve], samples, pacing, ipoc);
+    let s = v.pop().expect("two targets");
+    (v.pop().expect("two targets"), s)
+}
+
+/// Round trips to each of `targets` in turn, sample by sample; the order rotates every sample
+/// so that none always pays the wake-up after a sleep.
+fn measure_all(
+    sock: &UdpSocket,
+    targets: &[SocketAddr],
+    samples: usize,
+    pacing: Option<Duration>,
+    ipoc: &mut u64,
+) -> Vec<Stats> {
     let text = std::str::from_utf8(TELEGRAM).unwrap();
-    let mut he = Histogram::<u64>::new_with_bounds(1, 10_000_000_000, 3).unwrap();
-    let mut hs = he.clone();
-    let (mut lost_e, mut lost_s) = (0, 0);
+    let mut hists =
+        vec![Histogram::<u64>::new_with_bounds(1, 10_000_000_000, 3).unwrap(); targets.len()];
+    let mut lost = vec![0u64; targets.len()];
     let mut buf = vec![0u8; 65536];
     let t0 = Instant::now();
     for k in 0..samples {
         *ipoc += 4;
         let telegram = text.replace("3312758", &ipoc.to_string());
-        // Alternate which goes first, so that neither always pays the wake-up after a sleep.
-        let mut pair = [(echo, &mut he, &mut lost_e), (serve, &mut hs, &mut lost_s)];
-        if k % 2 == 1 {
-            pair.swap(0, 1);
-        }
-        for (target, h, lost) in pair {
+        for j in 0..targets.len() {
+            let i = (j + k) % targets.len();
             let start = Instant::now();
-            sock.send_to(telegram.as_bytes(), target).unwrap();
+            sock.send_to(telegram.as_bytes(), targets[i]).unwrap();
             match sock.recv_from(&mut buf) {
                 Ok(_) => {
-                    let _ = h.record((start.elapsed().as_nanos() as u64).max(1));
+                    let _ = hists[i].record((start.elapsed().as_nanos() as u64).max(1));
                 }
-                Err(_) => *lost += 1,
+                Err(_) => lost[i] += 1,
             }
         }
         if let Some(p) = pacing {
@@ -124,7 +143,7 @@ fn measure(
             }
         }
     }
-    (stats(&he, lost_e), stats(&hs, lost_s))
+    hists.iter().zip(lost).map(|(h, l)| stats(h, l)).collect()
 }
 
 /// Two identical `serve` loops pinned to CPU 0, the second publishing into a live monitor
@@ -285,8 +304,12 @@ fn main() {
     // Memory locked for the whole process, as `serve` does.
     lock_memory();
     let stop = Arc::new(AtomicBool::new(false));
+    let started = Instant::now();
     let echo = spawn_echo(stop.clone());
-    let serve = spawn_serve(stop.clone());
+    let servers: Vec<(Runtime, SocketAddr)> = Runtime::ALL
+        .into_iter()
+        .map(|r| (r, spawn_serve(stop.clone(), r)))
+        .collect();
     // Before this thread pins itself: the monitor's runtime threads are not pinned.
     let monitor_case = spawn_monitor_case(stop.clone());
     realtime(1, FIFO);
@@ -296,15 +319,18 @@ fn main() {
         .unwrap();
     let mut ipoc = 3_312_758u64;
     measure_monitor(monitor_case, &sock, samples, &mut ipoc);
-    // Warm up both paths.
-    measure(&sock, echo, serve, 200, None, &mut ipoc);
+    let mut targets = vec![echo];
+    targets.extend(servers.iter().map(|(_, a)| *a));
+    // Warm up every path.
+    measure_all(&sock, &targets, 200, None, &mut ipoc);
     println!(
-        "loopback round trip, µs (echo and serve SCHED_FIFO {FIFO} on CPU 0, client SCHED_FIFO {FIFO} \
-         on CPU 1, memory locked; {samples} samples each back to back, interleaved)"
+        "loopback round trip, µs (echo and each serve loop SCHED_FIFO {FIFO} on CPU 0, client SCHED_FIFO {FIFO} \
+         on CPU 1, memory locked; {samples} samples each back to back, interleaved; tokio-multi's \
+         workers SCHED_FIFO {FIFO} on any CPU)"
     );
     println!(
-        "{:<30} {:>30} {:>30} {:>24}",
-        "case", "bare echo med/p99/p99.9/max", "serve med/p99/p99.9/max", "ratio med/p99/p99.9/max"
+        "{:<30} {:<12} {:>30} {:>24}",
+        "case", "server", "med/p99/p99.9/max", "ratio to echo"
     );
     let pace = Some(Duration::from_millis(4));
     for (name, pacing, hog) in [
@@ -325,29 +351,82 @@ fn main() {
         } else {
             samples
         };
-        let (e, s) = measure(&sock, echo, serve, n, pacing, &mut ipoc);
+        let all = measure_all(&sock, &targets, n, pacing, &mut ipoc);
         hog_stop.store(true, Ordering::Relaxed);
-        println!(
-            "{:<30} {:>6.1}/{:>6.1}/{:>6.1}/{:>8.1} {:>6.1}/{:>6.1}/{:>6.1}/{:>8.1} {:>5.2}/{:>5.2}/{:>5.2}/{:>5.2}{}",
-            name,
-            e.median,
-            e.p99,
-            e.p999,
-            e.max,
-            s.median,
-            s.p99,
-            s.p999,
-            s.max,
-            s.median / e.median,
-            s.p99 / e.p99,
-            s.p999 / e.p999,
-            s.max / e.max,
-            if e.lost + s.lost > 0 {
-                format!("  lost: echo {} serve {}", e.lost, s.lost)
-            } else {
+        let e = &all[0];
+        let names = std::iter::once("bare echo").chain(servers.iter().map(|(r, _)| r.name()));
+        for (i, (server, s)) in names.zip(&all).enumerate() {
+            let ratios = if i == 0 {
                 String::new()
-            }
-        );
+            } else {
+                format!(
+                    "{:>5.2}/{:>5.2}/{:>5.2}/{:>5.2}",
+                    s.median / e.median,
+                    s.p99 / e.p99,
+                    s.p999 / e.p999,
+                    s.max / e.max
+                )
+            };
+            println!(
+                "{:<30} {:<12} {:>6.1}/{:>6.1}/{:>6.1}/{:>8.1} {:>24}{}",
+                if i == 0 { name } else { "" },
+                server,
+                s.median,
+                s.p99,
+                s.p999,
+                s.max,
+                ratios,
+                if s.lost > 0 {
+                    format!("  lost {}", s.lost)
+                } else {
+                    String::new()
+                }
+            );
+        }
     }
+    print_cpu_times(started);
     stop.store(true, Ordering::Relaxed);
+}
+
+/// CPU time (user + system) of the echo's and the loops' threads and of tokio-multi's workers
+/// (`rsi-tokio`) over the run, from /proc/self/task/*/stat: what each driver spends to answer.
+fn print_cpu_times(started: Instant) {
+    let tick = 100.0; // USER_HZ on Linux
+    let mut rows: Vec<(String, f64)> = Vec::new();
+    let Ok(tasks) = std::fs::read_dir("/proc/self/task") else {
+        println!("(no /proc/self/task: CPU times not shown)");
+        return;
+    };
+    for t in tasks.flatten() {
+        let (Ok(comm), Ok(stat)) = (
+            std::fs::read_to_string(t.path().join("comm")),
+            std::fs::read_to_string(t.path().join("stat")),
+        ) else {
+            continue;
+        };
+        let comm = comm.trim().to_string();
+        if !(comm == "echo" || comm.starts_with("serve-") || comm == "rsi-tokio") {
+            continue;
+        }
+        // After the `(comm)` field: state is field 3; utime and stime are fields 14 and 15.
+        let Some(rest) = stat.rsplit_once(')').map(|(_, r)| r) else {
+            continue;
+        };
+        let f: Vec<&str> = rest.split_whitespace().collect();
+        let cpu = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
+        let secs = (cpu(11) + cpu(12)) / tick;
+        match rows.iter_mut().find(|(n, _)| *n == comm) {
+            Some((_, s)) => *s += secs,
+            None => rows.push((comm, secs)),
+        }
+    }
+    rows.sort_by(|a, b| a.0.cmp(&b.0));
+    let wall = started.elapsed().as_secs_f64();
+    println!(
+        "CPU time of the threads over the run ({wall:.0} s): {}",
+        rows.iter()
+            .map(|(n, s)| format!("{n} {s:.2} s"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
 }

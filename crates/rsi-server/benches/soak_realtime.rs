@@ -19,7 +19,8 @@
 //! `cargo bench -p rsi-server --bench soak_realtime`; environment: `SOAK_CYCLES` (default
 //! 100,000: 6 min 40 s), `SOAK_QUIET_CYCLES` (default 5,000), `SOAK_FIFO` (priority of the
 //! server and the controller, default 80; 0: the normal scheduler), `SOAK_HOGS` (0: no busy
-//! loops; default 1). Exits 1 when the server fails or no reply arrives at all; late replies
+//! loops; default 1), `SOAK_RUNTIME` (the server's driver: `blocking`, `tokio` or `tokio-multi`;
+//! default: serve's default). Exits 1 when the server fails or no reply arrives at all; late replies
 //! are reported, not judged.
 
 use std::net::SocketAddr;
@@ -28,7 +29,7 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use hdrhistogram::Histogram;
-use rsi_server::server::{Direction, Server, ServerError, ServerOptions, ServerSummary};
+use rsi_server::server::{Direction, Runtime, Server, ServerError, ServerOptions, ServerSummary};
 
 mod common;
 use common::{lock_memory, realtime, spawn_hog};
@@ -204,6 +205,7 @@ fn start_server(fifo: i32, cpu: usize) -> RunningServer {
         ServerOptions {
             listen: "127.0.0.1:0".parse().expect("literal address"),
             summary_interval: Duration::from_secs(3600),
+            runtime: soak_runtime(),
             ..ServerOptions::default()
         },
     )
@@ -256,6 +258,20 @@ fn phase(name: &str, cycles: u64, fifo: i32, server_cpu: usize) -> bool {
     }
 }
 
+/// The driver named by `SOAK_RUNTIME`, or serve's default.
+fn soak_runtime() -> Runtime {
+    match std::env::var("SOAK_RUNTIME") {
+        Ok(name) => Runtime::ALL
+            .into_iter()
+            .find(|r| r.name() == name)
+            .unwrap_or_else(|| {
+                eprintln!("SOAK_RUNTIME={name}: expected blocking, tokio or tokio-multi");
+                std::process::exit(2)
+            }),
+        Err(_) => Runtime::default(),
+    }
+}
+
 fn main() {
     // `cargo bench` passes --bench; nothing else is taken from the command line.
     let cycles: u64 = env("SOAK_CYCLES", 100_000);
@@ -268,8 +284,9 @@ fn main() {
     lock_memory();
     realtime(controller_cpu, fifo);
     println!(
-        "soak_realtime: server SCHED_FIFO {fifo} on CPU {server_cpu}, controller SCHED_FIFO {fifo} \
-         on CPU {controller_cpu}, 4 ms cycles (Pace::Realtime), {cpus} CPUs"
+        "soak_realtime: server ({} driver) SCHED_FIFO {fifo} on CPU {server_cpu}, controller \
+         SCHED_FIFO {fifo} on CPU {controller_cpu}, 4 ms cycles (Pace::Realtime), {cpus} CPUs",
+        soak_runtime().name()
     );
     let mut ok = phase(
         "baseline, quiet (no busy loops)",
