@@ -45,6 +45,11 @@ pub struct ServeArgs {
     /// On-line compensation from a force/torque sensor (the settings' `[online] mode`).
     #[arg(long, value_enum)]
     pub online: Option<super::sim::OnlineArg>,
+    /// The correction sent: `rkorr` (Cartesian) or `ak` (joints, `<AK A1..A6>`, as the
+    /// public ROS drivers' contexts have it) [default: the settings' `[protocol] correction`,
+    /// RKorr].
+    #[arg(long, value_enum)]
+    pub correction: Option<super::sim::CorrectionArg>,
     /// Exit successfully even when the recording dropped datagrams (the real-time loop never
     /// waits for the recorder: a datagram it cannot queue is dropped and counted); without
     /// it such a run exits with status 1 after its summary.
@@ -82,6 +87,9 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<()> {
     if let Some(o) = args.online {
         settings.online.mode = o.mode();
     }
+    if let Some(c) = args.correction {
+        settings.protocol.correction = c.element().into();
+    }
     if args.no_realtime {
         settings.realtime.fifo_priority = 0;
         settings.realtime.lock_memory = false;
@@ -116,7 +124,13 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<()> {
             .limits
             .iter()
             .filter(|(_, l)| l.total > 0.0)
-            .map(|(a, l)| format!("{a} ±{:.3}/{:.3} {}", l.total, l.per_cycle, a.unit()))
+            .map(|(a, l)| format!(
+                "{} ±{:.3}/{:.3} {}",
+                engine.space.label(a),
+                l.total,
+                l.per_cycle,
+                engine.space.unit(a)
+            ))
             .collect::<Vec<_>>()
             .join(", ")
     );

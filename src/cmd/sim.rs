@@ -71,6 +71,33 @@ impl ParamArg {
     }
 }
 
+/// Which correction the controller takes (and our server sends).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum CorrectionArg {
+    /// Cartesian (POSCORR): `<RKorr X Y Z A B C>`, mm and degrees, base frame.
+    Rkorr,
+    /// Joints (AXISCORR): `<AK A1..A6>`, degrees, as the public ROS drivers send.
+    Ak,
+}
+
+impl CorrectionArg {
+    /// The space.
+    pub fn space(self) -> rsi_proto::CorrectionSpace {
+        match self {
+            CorrectionArg::Rkorr => rsi_proto::CorrectionSpace::Cartesian,
+            CorrectionArg::Ak => rsi_proto::CorrectionSpace::Joint,
+        }
+    }
+
+    /// The RECEIVE element's name: `RKorr` or `AK`.
+    pub fn element(self) -> &'static str {
+        match self {
+            CorrectionArg::Rkorr => "RKorr",
+            CorrectionArg::Ak => experiment::JOINT_CORRECTION_ELEMENT,
+        }
+    }
+}
+
 #[derive(Clone, Copy, Debug, ValueEnum)]
 pub enum ModeArg {
     /// Corrections are totals.
@@ -179,6 +206,12 @@ pub struct CellArgs {
     /// Correction mode of the controller (and of our server in `experiment`).
     #[arg(long, value_enum, default_value_t = ModeArg::Absolute)]
     pub mode: ModeArg,
+    /// The correction the controller takes (and our server sends in `experiment`): `rkorr`
+    /// (Cartesian, POSCORR) or `ak` (joints, AXISCORR; the controller's context then has
+    /// `AK.A1..A6` in RECEIVE, config/kuka/RSI_EthernetConfig_ak.xml, unless
+    /// --ethernet-config).
+    #[arg(long, value_enum, default_value_t = CorrectionArg::Rkorr)]
+    pub correction: CorrectionArg,
     #[command(flatten)]
     pub true_robot: TrueRobotArgs,
     /// Rejected replies in a row before the controller breaks off (ETHERNET Timeout).
@@ -248,6 +281,10 @@ impl CellArgs {
         if let Some(p) = &self.poses {
             cfg.seam = plan::PosePath::load(p)?.poses;
         }
+        if self.correction == CorrectionArg::Ak {
+            cfg.ethernet = EthernetConfig::with_axis_correction();
+        }
+        cfg.controller.correction = self.correction.element().into();
         if let Some(p) = &self.ethernet_config {
             cfg.ethernet = EthernetConfig::load(p)?;
             for w in cfg.ethernet.warnings() {
@@ -657,6 +694,7 @@ pub fn experiment(args: ExperimentArgs) -> anyhow::Result<()> {
         plan_style: Some(style),
         online: args.online.mode(),
         planner_robot,
+        correction: args.cell.correction.space(),
     };
     let t0 = std::time::Instant::now();
     let mut comp = Progress::new("compensated", "cycle");

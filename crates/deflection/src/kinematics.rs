@@ -265,6 +265,30 @@ impl RobotModel {
         Ok(Joints::new(q1, q2, q3, q4, wrap_pi(q5), q6))
     }
 
+    /// The configuration joint values `q` (radians) are in: the one whose inverse kinematics
+    /// of `q`'s TCP pose gives `q` back (every joint compared modulo 360°, within 1e-6 rad).
+    /// `None` for non-finite values or where no configuration gives `q` back (a singularity:
+    /// A5 = 0, the wrist centre on axis 1, the arm stretched). Eight inverse kinematics: for a
+    /// session start, not for every cycle.
+    pub fn configuration_of(&self, q: &Joints) -> Option<Configuration> {
+        if !q.iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        let tcp = self.forward(q);
+        let mut best: Option<(f64, Configuration)> = None;
+        for cfg in Configuration::all() {
+            if let Ok(s) = self.inverse(&tcp, cfg) {
+                let d = (0..6)
+                    .map(|i| wrap_pi(s[i] - q[i]).abs())
+                    .fold(0.0, f64::max);
+                if best.is_none_or(|(b, _)| d < b) {
+                    best = Some((d, cfg));
+                }
+            }
+        }
+        best.filter(|(d, _)| *d < 1e-6).map(|(_, c)| c)
+    }
+
     /// Inverse kinematics of a KUKA pose (mm, degrees, base frame).
     pub fn inverse_pose(&self, pose: &KukaPose, cfg: Configuration) -> Result<Joints, IkError> {
         if !pose.is_finite() {

@@ -51,6 +51,11 @@ proptest! {
             found_self |= same;
         }
         prop_assert!(found_self, "no configuration returned the original joints {q:?}");
+        // configuration_of names one that gives the joints back.
+        let cfg = m.configuration_of(&q);
+        prop_assert!(cfg.is_some(), "no configuration found for {q:?}");
+        let sol = m.inverse(&tcp, cfg.unwrap()).unwrap();
+        prop_assert!((0..6).all(|i| deflection::pose::wrap_pi(sol[i] - q[i]).abs() < 1e-6));
     }
 
     /// The analytic geometric Jacobian equals central finite differences of the FK

@@ -8,7 +8,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use plan::{Plan, PlanOutcome};
-use rsi_proto::CorrectionMode;
+use rsi_proto::{CorrectionMode, CorrectionSpace, EthernetConfig};
 use rsi_server::server::{RealtimeOptions, Server, ServerOptions, ServerSummary};
 use rsi_server::settings::ServeSettings;
 
@@ -141,7 +141,16 @@ pub struct ExperimentOptions {
     /// The planner's robot model and where it came from (e.g. an identified stiffness);
     /// default: the controller's, `sim.model`. The true robot is the simulator's either way.
     pub planner_robot: Option<(deflection::RobotModel, plan::format::RobotInfo)>,
+    /// Cartesian corrections (POSCORR, `RKorr`, the default) or joint corrections
+    /// (AXISCORR, `AK` A1..A6, as the public ROS drivers use): with `Joint` the server's
+    /// `[protocol] correction` and the controller's are `AK`, and both sides use a context with
+    /// `AK` in RECEIVE ([`EthernetConfig::with_axis_correction`]) unless the cell has one of
+    /// its own that carries it.
+    pub correction: CorrectionSpace,
 }
+
+/// The RECEIVE element the experiment's joint corrections travel in (the ROS drivers').
+pub const JOINT_CORRECTION_ELEMENT: &str = "AK";
 
 impl Default for ExperimentOptions {
     fn default() -> Self {
@@ -153,6 +162,7 @@ impl Default for ExperimentOptions {
             plan_style: None,
             online: rsi_proto::online::OnlineMode::Off,
             planner_robot: None,
+            correction: CorrectionSpace::Cartesian,
         }
     }
 }
@@ -302,10 +312,25 @@ pub fn run_experiment(
     let mut settings = ServeSettings::default();
     settings.envelope.mode = opts.mode;
     settings.online.mode = opts.online;
-    if opts.online != rsi_proto::online::OnlineMode::Off
-        && sim.ethernet.send_layout().slot("FTS.Fx").is_none()
-    {
-        sim.ethernet = rsi_proto::EthernetConfig::with_force_sensor();
+    let sensor = opts.online != rsi_proto::online::OnlineMode::Off;
+    let joint = opts.correction == CorrectionSpace::Joint;
+    if joint {
+        settings.protocol.correction = JOINT_CORRECTION_ELEMENT.into();
+        sim.controller.correction = JOINT_CORRECTION_ELEMENT.into();
+    }
+    let fits = |e: &EthernetConfig| {
+        (!sensor || e.send_layout().slot("FTS.Fx").is_some())
+            && (!joint
+                || e.receive_layout()
+                    .slot(&format!("{JOINT_CORRECTION_ELEMENT}.A1"))
+                    .is_some())
+    };
+    if !fits(&sim.ethernet) {
+        sim.ethernet = match (joint, sensor) {
+            (true, true) => EthernetConfig::with_axis_correction_and_force_sensor(),
+            (true, false) => EthernetConfig::with_axis_correction(),
+            (false, _) => EthernetConfig::with_force_sensor(),
+        };
     }
     let compensated = run_closed_loop(
         &plan_c.plan,

@@ -4,7 +4,11 @@
 //! (continues, duplicate, restart) is decided by [`crate::ipoc::IpocTracker`] and handed in.
 //!
 //! Values are Cartesian corrections in the robot **base** frame, x, y, z (mm), A, B, C
-//! (degrees), as [`PerAxis`].
+//! (degrees), as [`PerAxis`]; or, in joint space ([`CorrectionSpace::Joint`], AXISCORR), the
+//! joint corrections A1..A6 (degrees), the six values in the same order (the value at
+//! `Axis::ALL[i]` is joint A(i+1)): the envelope, the ramps, the `Delay` feedback and the
+//! resume treat the six values alike; only where the target comes from differs
+//! ([`crate::joint`]).
 //!
 //! The envelope, checked on every cycle whatever the input:
 //! - every axis's total correction stays within `±limits[axis].total`;
@@ -26,6 +30,7 @@
 use plan::{Axis, PathTracker, PerAxis, PlanEvaluator, TrackerConfig};
 
 use crate::ipoc::Continuity;
+use crate::joint::{JointMapper, ProgramPoint};
 use crate::online::OnlineCompensator;
 
 /// How the controller applies the values we send (the RSI POSCORR object's mode).
@@ -38,6 +43,103 @@ pub enum CorrectionMode {
     /// Each value is an increment added to the total every cycle. With HOLDON=1 a late reply
     /// makes the controller repeat the last increment: see the README.
     Relative,
+}
+
+/// What the six values of the correction are: which RSI object the controller feeds with
+/// them. Found from the controller's RECEIVE list ([`crate::session::correction_space`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CorrectionSpace {
+    /// POSCORR (`RKorr`): X, Y, Z (mm), A, B, C (degrees), base frame, indexed by [`Axis`].
+    #[default]
+    Cartesian,
+    /// AXISCORR (`AK`, `AKorr`): A1..A6 (degrees); the value at `Axis::ALL[i]` is joint
+    /// A(i+1).
+    Joint,
+}
+
+const JOINT_ATTRIBUTES: [&str; 6] = ["A1", "A2", "A3", "A4", "A5", "A6"];
+const JOINT_LABELS: [&str; 6] = ["a1", "a2", "a3", "a4", "a5", "a6"];
+
+impl CorrectionSpace {
+    /// The telegram attribute of the value at `axis`'s place: `X` .. `C`, or `A1` .. `A6`.
+    pub fn attribute(self, axis: Axis) -> &'static str {
+        match self {
+            CorrectionSpace::Cartesian => axis.attribute(),
+            CorrectionSpace::Joint => JOINT_ATTRIBUTES[axis.index()],
+        }
+    }
+
+    /// Its name in settings and messages: `x` .. `c`, or `a1` .. `a6`.
+    pub fn label(self, axis: Axis) -> &'static str {
+        match self {
+            CorrectionSpace::Cartesian => ["x", "y", "z", "a", "b", "c"][axis.index()],
+            CorrectionSpace::Joint => JOINT_LABELS[axis.index()],
+        }
+    }
+
+    /// Its unit: `mm` or `deg`.
+    pub fn unit(self, axis: Axis) -> &'static str {
+        match self {
+            CorrectionSpace::Cartesian => axis.unit(),
+            CorrectionSpace::Joint => "deg",
+        }
+    }
+}
+
+/// A key of `[envelope.limits.KEY]`: a Cartesian axis (`x` .. `c`) or a joint (`a1` .. `a6`).
+/// Each applies in its own space only.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize, serde::Deserialize,
+)]
+#[serde(rename_all = "lowercase")]
+pub enum LimitKey {
+    /// x, mm.
+    X,
+    /// y, mm.
+    Y,
+    /// z, mm.
+    Z,
+    /// A, degrees.
+    A,
+    /// B, degrees.
+    B,
+    /// C, degrees.
+    C,
+    /// Joint A1, degrees.
+    A1,
+    /// Joint A2, degrees.
+    A2,
+    /// Joint A3, degrees.
+    A3,
+    /// Joint A4, degrees.
+    A4,
+    /// Joint A5, degrees.
+    A5,
+    /// Joint A6, degrees.
+    A6,
+}
+
+impl LimitKey {
+    /// The space it applies in and the place of its value.
+    pub fn place(self) -> (CorrectionSpace, Axis) {
+        use LimitKey::*;
+        let (space, i) = match self {
+            X => (CorrectionSpace::Cartesian, 0),
+            Y => (CorrectionSpace::Cartesian, 1),
+            Z => (CorrectionSpace::Cartesian, 2),
+            A => (CorrectionSpace::Cartesian, 3),
+            B => (CorrectionSpace::Cartesian, 4),
+            C => (CorrectionSpace::Cartesian, 5),
+            A1 => (CorrectionSpace::Joint, 0),
+            A2 => (CorrectionSpace::Joint, 1),
+            A3 => (CorrectionSpace::Joint, 2),
+            A4 => (CorrectionSpace::Joint, 3),
+            A5 => (CorrectionSpace::Joint, 4),
+            A6 => (CorrectionSpace::Joint, 5),
+        };
+        (space, Axis::ALL[i])
+    }
 }
 
 /// Limits of one axis (mm or degrees).
@@ -54,7 +156,10 @@ pub struct AxisLimit {
 pub struct EngineConfig {
     /// Absolute or relative corrections.
     pub mode: CorrectionMode,
-    /// Limits per axis.
+    /// Cartesian (RKorr) or joint (AK) corrections: what the six values and limits are.
+    #[serde(default)]
+    pub space: CorrectionSpace,
+    /// Limits per axis (per joint in joint space).
     pub limits: PerAxis<AxisLimit>,
     /// Cycles over which a new session's correction rises from zero to the plan's.
     pub ramp_in_cycles: u32,
@@ -78,6 +183,14 @@ pub const DEFAULT_RAMP_IN_CYCLES: u32 = 250;
 pub const DEFAULT_RAMP_OUT_CYCLES: u32 = 250;
 /// Default restart gap, learned IPOC steps.
 pub const DEFAULT_RESTART_GAP_CYCLES: u64 = 100;
+/// Default margin added to the plan's largest joint correction for a joint's total limit,
+/// degrees (joint space).
+pub const DEFAULT_JOINT_MARGIN_DEG: f64 = 0.1;
+/// Default per-cycle limit of a joint correction, degrees per cycle (joint space): 0.005° of
+/// A1 moves the TCP of a KR500 at 2.5 m reach by 0.22 mm.
+pub const DEFAULT_JOINT_PER_CYCLE_DEG: f64 = 0.005;
+/// How finely [`Envelope::joint_engine_config`] samples the plan, samples along it.
+const JOINT_LIMIT_SAMPLES: u32 = 1000;
 
 /// Per-axis override of the envelope (mm or degrees).
 #[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
@@ -111,8 +224,14 @@ pub struct Envelope {
     pub per_cycle_mm: f64,
     /// Per-cycle limit of an angle axis, degrees.
     pub per_cycle_deg: f64,
-    /// Overrides per axis: `[envelope.limits.z]`.
-    pub limits: std::collections::BTreeMap<Axis, AxisOverride>,
+    /// Joint space: added to the plan's largest joint correction for a joint's total limit,
+    /// degrees.
+    pub joint_margin_deg: f64,
+    /// Joint space: per-cycle limit of a joint correction, degrees.
+    pub joint_per_cycle_deg: f64,
+    /// Overrides per axis: `[envelope.limits.z]`, or per joint in joint space
+    /// `[envelope.limits.a1]`.
+    pub limits: std::collections::BTreeMap<LimitKey, AxisOverride>,
 }
 
 impl Default for Envelope {
@@ -126,6 +245,8 @@ impl Default for Envelope {
             margin_deg: DEFAULT_MARGIN_DEG,
             per_cycle_mm: DEFAULT_PER_CYCLE_MM,
             per_cycle_deg: DEFAULT_PER_CYCLE_DEG,
+            joint_margin_deg: DEFAULT_JOINT_MARGIN_DEG,
+            joint_per_cycle_deg: DEFAULT_JOINT_PER_CYCLE_DEG,
             limits: Default::default(),
         }
     }
@@ -148,7 +269,40 @@ impl Envelope {
                 per_cycle,
             };
         }
-        for (&axis, o) in &self.limits {
+        self.finish(CorrectionSpace::Cartesian, limits)
+    }
+
+    /// The engine settings for a plan in joint space (AXISCORR): each joint may reach the
+    /// largest joint correction the plan needs plus `joint_margin_deg`, at
+    /// `joint_per_cycle_deg`; then the overrides `[envelope.limits.a1]` ... The plan's
+    /// correction is mapped to joints as the engine maps it every cycle
+    /// ([`crate::joint::joint_correction`]) at 1000 points along its program path, in the
+    /// plan's configuration, with `robot` (the controller's kinematics). Off the per-cycle
+    /// path (a few milliseconds). Fails when the program path is unreachable.
+    pub fn joint_engine_config(
+        &self,
+        plan: &plan::Plan,
+        robot: &deflection::RobotModel,
+    ) -> Result<EngineConfig, String> {
+        let largest = crate::joint::plan_joint_range(plan, robot, JOINT_LIMIT_SAMPLES)?;
+        let limits = PerAxis::from(largest).map(|m| AxisLimit {
+            total: m + self.joint_margin_deg,
+            per_cycle: self.joint_per_cycle_deg,
+        });
+        self.finish(CorrectionSpace::Joint, limits)
+    }
+
+    /// The overrides of `space`, then the config, validated.
+    fn finish(
+        &self,
+        space: CorrectionSpace,
+        mut limits: PerAxis<AxisLimit>,
+    ) -> Result<EngineConfig, String> {
+        for (&key, o) in &self.limits {
+            let (key_space, axis) = key.place();
+            if key_space != space {
+                continue;
+            }
             if let Some(t) = o.total {
                 limits[axis].total = t;
             }
@@ -158,6 +312,7 @@ impl Envelope {
         }
         let cfg = EngineConfig {
             mode: self.mode,
+            space,
             limits,
             ramp_in_cycles: self.ramp_in_cycles,
             ramp_out_cycles: self.ramp_out_cycles,
@@ -176,6 +331,7 @@ impl EngineConfig {
         e.engine_config(plan).unwrap_or_else(|_| Self {
             // A plan whose correction range is not finite: nothing is corrected.
             mode: e.mode,
+            space: CorrectionSpace::Cartesian,
             limits: PerAxis::splat(AxisLimit::default()),
             ramp_in_cycles: e.ramp_in_cycles,
             ramp_out_cycles: e.ramp_out_cycles,
@@ -186,6 +342,7 @@ impl EngineConfig {
     /// Checks the settings: limits finite and non-negative.
     pub fn validate(&self) -> Result<(), String> {
         for (axis, l) in self.limits.iter() {
+            let axis = self.space.label(axis);
             if !(l.total.is_finite() && l.total >= 0.0) {
                 return Err(format!(
                     "limits.{axis}.total must be a finite number >= 0, got {}",
@@ -259,6 +416,10 @@ pub struct CycleFlags {
     /// On-line compensation is on but the sensor reading was not used (missing, not finite,
     /// implausible or frozen): the plan alone.
     pub online_fallback: bool,
+    /// Joint space: the planned pose had no inverse kinematics near the program's joints
+    /// (unreachable, singular, or the solution jumped to another branch): the last good
+    /// target was held.
+    pub ik_failed: bool,
 }
 
 /// The answer to one telegram.
@@ -325,6 +486,9 @@ pub struct EngineCounters {
     pub max_residual_um: u64,
     /// Cycles with on-line compensation on whose sensor reading was not used.
     pub online_fallbacks: u64,
+    /// Joint space: cycles whose planned pose had no inverse kinematics near the program's
+    /// joints (the last target held).
+    pub ik_failures: u64,
 }
 
 /// The correction state a session can be resumed from (with the IPOC clock, what a server
@@ -430,6 +594,8 @@ pub struct Engine {
     online: Option<OnlineCompensator>,
     /// The last cycle's filtered measured wrench.
     measured: Option<[f64; 6]>,
+    /// Joint space: the mapping of the plan's correction to joints.
+    joints: Option<JointMapper>,
 }
 
 fn sanitize(config: &mut EngineConfig) {
@@ -471,6 +637,25 @@ impl Engine {
             wire_scale: None,
             online: None,
             measured: None,
+            joints: None,
+        }
+    }
+
+    /// Gives the engine the mapping to joints it needs in joint space
+    /// ([`CorrectionSpace::Joint`]): without it, a joint-space engine holds zero.
+    pub fn set_joint_mapper(&mut self, mapper: JointMapper) {
+        self.joints = Some(mapper);
+    }
+
+    /// The target a session starts from before its first usable telegram: the plan's
+    /// correction at its start (Cartesian), zero in joint space (where the robot is is not
+    /// known yet).
+    fn start_target(&self) -> PerAxis<f64> {
+        match self.config.space {
+            CorrectionSpace::Cartesian => {
+                PerAxis::from(self.tracker.evaluator().correction_at_u(0.0).values)
+            }
+            CorrectionSpace::Joint => ZERO,
         }
     }
 
@@ -610,7 +795,7 @@ impl Engine {
         self.held_hi = ZERO;
         self.last_delay = None;
         self.replied = false;
-        self.target = PerAxis::from(self.tracker.evaluator().correction_at_u(0.0).values);
+        self.target = self.start_target();
         self.relocate = true;
         if let Some(online) = &mut self.online {
             online.reset();
@@ -655,7 +840,7 @@ impl Engine {
         self.held_hi = snap.held_hi;
         self.last_delay = snap.last_delay;
         self.replied = true;
-        self.target = PerAxis::from(self.tracker.evaluator().correction_at_u(0.0).values);
+        self.target = self.start_target();
         self.relocate = true;
         if let Some(online) = &mut self.online {
             online.reset();
@@ -730,6 +915,136 @@ impl Engine {
         self.last_delay = delay;
     }
 
+    /// The total the controller applies now, as far as the engine knows: our last answer
+    /// (absolute), or the reported or summed increments (relative).
+    fn applied_total(&self, input: &CycleInput) -> PerAxis<f64> {
+        match self.config.mode {
+            CorrectionMode::Absolute => self.total,
+            CorrectionMode::Relative => input
+                .applied
+                .filter(PerAxis::is_finite)
+                .unwrap_or(self.sent_sum),
+        }
+    }
+
+    /// Projects the program's position onto the program path (the whole path at a session
+    /// start) and notes where it was found.
+    fn locate(&mut self, program: [f64; 3], flags: &mut CycleFlags) -> plan::Tracked {
+        let t = if std::mem::take(&mut self.relocate) {
+            if let Some(j) = &mut self.joints {
+                j.reset();
+            }
+            self.tracker.relocate(program)
+        } else {
+            self.tracker.track(program)
+        };
+        if !t.in_range() {
+            flags.out_of_range = true;
+            self.counters.out_of_range += 1;
+        }
+        if t.flags.fallback {
+            flags.projection_fallback = true;
+            self.counters.projection_fallbacks += 1;
+        }
+        self.path = PathPoint {
+            u: t.u,
+            s_mm: t.s_mm,
+            residual_mm: t.residual_mm,
+        };
+        let um = (t.residual_mm * 1000.0).min(1e15) as u64;
+        self.counters.max_residual_um = self.counters.max_residual_um.max(um);
+        t
+    }
+
+    /// On-line compensation's part of the target (zero when off), in the engine's space.
+    fn online_part(
+        &mut self,
+        input: &CycleInput,
+        s_mm: f64,
+        flags: &mut CycleFlags,
+    ) -> PerAxis<f64> {
+        let Some(online) = &mut self.online else {
+            return ZERO;
+        };
+        let travel = self.tracker.evaluator().program().tangent_at_s(s_mm);
+        let step = online.step_in(self.config.space, input.joints, input.wrench, &travel);
+        self.measured = step.measured;
+        if step.fault.is_some() {
+            flags.online_fallback = true;
+            self.counters.online_fallbacks += 1;
+        }
+        step.residual
+    }
+
+    /// Takes `values` as the target when usable, else holds the last one.
+    fn set_target(&mut self, values: Option<PerAxis<f64>>, flags: &mut CycleFlags) {
+        match values {
+            Some(v) if v.is_finite() => self.target = v,
+            _ => {
+                flags.held = true;
+                self.counters.held += 1;
+            }
+        }
+    }
+
+    /// The plan's target where the robot is (Cartesian): the reported position minus the
+    /// correction the controller applies (our last answer), projected onto the program path.
+    fn cartesian_target(&mut self, input: &CycleInput, flags: &mut CycleFlags) {
+        let values = match input.position {
+            Some(p) if p.iter().all(|v| v.is_finite()) => {
+                let applied = self.applied_total(input);
+                let program = [
+                    p[0] - applied[Axis::X],
+                    p[1] - applied[Axis::Y],
+                    p[2] - applied[Axis::Z],
+                ];
+                let t = self.locate(program, flags);
+                let online = self.online_part(input, t.s_mm, flags);
+                let values = PerAxis::from(t.correction).zip_map(online, |v, r| v + r);
+                (!t.flags.held).then_some(values)
+            }
+            _ => None,
+        };
+        self.set_target(values, flags);
+    }
+
+    /// The plan's target where the robot is (joint space): the program's joints are the
+    /// reported ones minus the joint correction the controller applies; their pose is
+    /// projected onto the program path, and the plan's Cartesian correction there is mapped
+    /// to joints exactly ([`JointMapper::correction`]), plus the on-line part in joints.
+    fn joint_target(&mut self, input: &CycleInput, flags: &mut CycleFlags) {
+        let applied = self.applied_total(input).into_array();
+        let point: Option<ProgramPoint> = match (&self.joints, input.joints) {
+            (Some(j), Some(q)) => j.program(&q, &applied),
+            _ => None,
+        };
+        let Some(point) = point else {
+            self.set_target(None, flags);
+            return;
+        };
+        let t = self.locate(point.position_mm(), flags);
+        if t.flags.held {
+            self.set_target(None, flags);
+            return;
+        }
+        let Some(mapper) = &mut self.joints else {
+            self.set_target(None, flags);
+            return;
+        };
+        let values = match mapper.correction(&point, &t.correction) {
+            Ok(ak) => {
+                let online = self.online_part(input, t.s_mm, flags);
+                Some(PerAxis::from(ak).zip_map(online, |v, r| v + r))
+            }
+            Err(_) => {
+                flags.ik_failed = true;
+                self.counters.ik_failures += 1;
+                None
+            }
+        };
+        self.set_target(values, flags);
+    }
+
     /// One cycle: the answer to a telegram whose IPOC the tracker judged `continuity`. Never
     /// fails, never returns a value outside the envelope or a non-finite one. In absolute mode
     /// the telegram's `Delay` count tells whether our last reply was applied; the answer then
@@ -769,64 +1084,9 @@ impl Engine {
             _ => self.start_session(false, &mut flags),
         }
 
-        // The plan's target where the robot is: the reported position minus the correction
-        // the controller applies (our last answer), projected onto the program path.
-        match input.position {
-            Some(p) if p.iter().all(|v| v.is_finite()) => {
-                let applied = match self.config.mode {
-                    CorrectionMode::Absolute => self.total,
-                    CorrectionMode::Relative => input
-                        .applied
-                        .filter(PerAxis::is_finite)
-                        .unwrap_or(self.sent_sum),
-                };
-                let program = [
-                    p[0] - applied[Axis::X],
-                    p[1] - applied[Axis::Y],
-                    p[2] - applied[Axis::Z],
-                ];
-                let t = if std::mem::take(&mut self.relocate) {
-                    self.tracker.relocate(program)
-                } else {
-                    self.tracker.track(program)
-                };
-                if !t.in_range() {
-                    flags.out_of_range = true;
-                    self.counters.out_of_range += 1;
-                }
-                if t.flags.fallback {
-                    flags.projection_fallback = true;
-                    self.counters.projection_fallbacks += 1;
-                }
-                self.path = PathPoint {
-                    u: t.u,
-                    s_mm: t.s_mm,
-                    residual_mm: t.residual_mm,
-                };
-                let um = (t.residual_mm * 1000.0).min(1e15) as u64;
-                self.counters.max_residual_um = self.counters.max_residual_um.max(um);
-                let mut values = PerAxis::from(t.correction);
-                if let Some(online) = &mut self.online {
-                    let travel = self.tracker.evaluator().program().tangent_at_s(t.s_mm);
-                    let step = online.step(input.joints, input.wrench, &travel);
-                    self.measured = step.measured;
-                    if step.fault.is_some() {
-                        flags.online_fallback = true;
-                        self.counters.online_fallbacks += 1;
-                    }
-                    values = values.zip_map(step.residual, |v, r| v + r);
-                }
-                if values.is_finite() && !t.flags.held {
-                    self.target = values;
-                } else {
-                    flags.held = true;
-                    self.counters.held += 1;
-                }
-            }
-            _ => {
-                flags.held = true;
-                self.counters.held += 1;
-            }
+        match self.config.space {
+            CorrectionSpace::Cartesian => self.cartesian_target(input, &mut flags),
+            CorrectionSpace::Joint => self.joint_target(input, &mut flags),
         }
 
         // Ramp factor and the desired total.
@@ -913,10 +1173,7 @@ impl Engine {
         let values = match self.config.mode {
             CorrectionMode::Absolute => total,
             CorrectionMode::Relative => {
-                let applied = input
-                    .applied
-                    .filter(PerAxis::is_finite)
-                    .unwrap_or(self.sent_sum);
+                let applied = self.applied_total(input);
                 let mut inc = ZERO;
                 for axis in Axis::ALL {
                     let lim = self.config.limits[axis];

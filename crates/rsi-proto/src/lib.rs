@@ -40,6 +40,7 @@
 
 pub mod engine;
 pub mod ipoc;
+pub mod joint;
 pub mod online;
 pub mod protocol;
 pub mod session;
@@ -47,14 +48,14 @@ pub mod state;
 pub mod time;
 
 pub use engine::{
-    AxisLimit, CorrectionMode, CycleFlags, CycleInput, CycleOutput, Engine, EngineConfig,
-    EngineCounters, Envelope,
+    AxisLimit, CorrectionMode, CorrectionSpace, CycleFlags, CycleInput, CycleOutput, Engine,
+    EngineConfig, EngineCounters, Envelope,
 };
 pub use ipoc::{Continuity, Ignored, IpocTracker, IpocVerdict};
 pub use protocol::{EthernetConfig, Root};
 pub use session::{
     ControllerFilter, CoreConfig, CoreCounters, CoreError, CoreEvent, Handled, PeerPolicy,
-    PlanSwap, RsiCore,
+    PlanSwap, RsiCore, correction_space,
 };
 pub use state::SessionSnapshot;
 pub use time::Timestamp;

@@ -5,7 +5,9 @@
 //!
 //!     residual = L_a·J(q)·K⁻¹·J(q)ᵀ·(W_measured − W_nominal)
 //!
-//! (the gravity term cancels in the difference). Sans-IO, no allocation: a few 6×6 products
+//! (the gravity term cancels in the difference); in joint space (AXISCORR) the residual is the
+//! joints' own part of it, K⁻¹·J(q)ᵀ·(W_measured − W_nominal) in degrees, with no Jacobian
+//! product to go back to the TCP. Sans-IO, no allocation: a few 6×6 products
 //! per cycle. A reading that is missing, not finite, implausibly large or frozen (the same
 //! values for `stale_cycles` cycles: a real sensor always has noise) is not used: the
 //! residual falls back to zero (the plan alone) and the fallback is counted; the engine's
@@ -20,6 +22,8 @@
 use deflection::{Joints, ProcessWrench, RobotModel, Wrench, WrenchFrame};
 use nalgebra::{Isometry3, Matrix6, Vector3, Vector6};
 use plan::{Axis, PerAxis};
+
+use crate::engine::CorrectionSpace;
 
 /// Whether and how the measured wrench is used.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
@@ -129,7 +133,7 @@ pub struct OnlineCompensator {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct OnlineStep {
     /// The residual compensation to add to the plan's correction (mm, degrees; base frame,
-    /// the controller's convention); zero on a fault.
+    /// the controller's convention; in joint space A1..A6 in degrees); zero on a fault.
     pub residual: PerAxis<f64>,
     /// The filtered measured wrench at the TCP, base frame (N, N·m); `None` before the first
     /// good reading.
@@ -209,9 +213,21 @@ impl OnlineCompensator {
 
     /// One cycle: the reported joints (degrees, A1..A6), the raw sensor reading, and the
     /// direction of travel along the program path (base frame; for a nominal wrench in the
-    /// seam frame).
+    /// seam frame). The residual is Cartesian.
     pub fn step(
         &mut self,
+        joints_deg: Option<[f64; 6]>,
+        raw: Option<[f64; 6]>,
+        travel: &Vector3<f64>,
+    ) -> OnlineStep {
+        self.step_in(CorrectionSpace::Cartesian, joints_deg, raw, travel)
+    }
+
+    /// [`OnlineCompensator::step`] with the residual in `space`: Cartesian (x, y, z mm, A, B,
+    /// C degrees) or joints (A1..A6 degrees, K⁻¹·Jᵀ·ΔW).
+    pub fn step_in(
+        &mut self,
+        space: CorrectionSpace,
         joints_deg: Option<[f64; 6]>,
         raw: Option<[f64; 6]>,
         travel: &Vector3<f64>,
@@ -250,7 +266,11 @@ impl OnlineCompensator {
             Err(_) => filtered,
         };
         let jac = self.robot.jacobian_of_frames(&frames);
-        let residual = compensation_of(&self.robot, &jac, &(filtered - nominal));
+        let dw = filtered - nominal;
+        let residual = match space {
+            CorrectionSpace::Cartesian => compensation_of(&self.robot, &jac, &dw),
+            CorrectionSpace::Joint => joint_compensation_of(&self.robot, &jac, &dw),
+        };
         OnlineStep {
             residual,
             measured: Some(filtered.into()),
@@ -266,9 +286,26 @@ pub fn residual_compensation(robot: &RobotModel, q: &Joints, dw: &Vector6<f64>) 
     compensation_of(robot, &robot.jacobian(q), dw)
 }
 
+/// The joints' deflection under a base-frame wrench at the TCP, with the Jacobian there:
+/// K⁻¹·Jᵀ·dw, radians.
+fn joint_deflection(robot: &RobotModel, jac: &Matrix6<f64>, dw: &Vector6<f64>) -> Vector6<f64> {
+    (jac.transpose() * dw).component_div(&robot.stiffness())
+}
+
+/// The joint compensation of a base-frame wrench difference: K⁻¹·Jᵀ·dw, A1..A6 in degrees
+/// (the order of [`PerAxis`]'s places).
+fn joint_compensation_of(
+    robot: &RobotModel,
+    jac: &Matrix6<f64>,
+    dw: &Vector6<f64>,
+) -> PerAxis<f64> {
+    let dq = joint_deflection(robot, jac, dw);
+    PerAxis::new(std::array::from_fn(|i| dq[i].to_degrees()))
+}
+
 /// [`residual_compensation`] with the Jacobian at the joints (base frame, at the TCP).
 fn compensation_of(robot: &RobotModel, jac: &Matrix6<f64>, dw: &Vector6<f64>) -> PerAxis<f64> {
-    let dq = (jac.transpose() * dw).component_div(&robot.stiffness());
+    let dq = joint_deflection(robot, jac, dw);
     let twist = jac * dq;
     let abc = plan::correction::abc_of_rotation_vector(&Vector3::new(twist[3], twist[4], twist[5]));
     let mut out = PerAxis::splat(0.0);

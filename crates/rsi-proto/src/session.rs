@@ -14,7 +14,11 @@
 //! - **when a new plan takes effect**: a plan offered with [`RsiCore::offer_plan`] waits until
 //!   no session is active, then takes effect at the next session start;
 //! - **which telegrams are answered**: the [`IpocTracker`] says whether a telegram continues the
-//!   session, repeats it, is stale (not answered) or jumps (a restart once confirmed).
+//!   session, repeats it, is stale (not answered) or jumps (a restart once confirmed);
+//! - **what the correction is**: the RECEIVE element [`CoreConfig::correction`] names carries
+//!   X, Y, Z, A, B, C (Cartesian, POSCORR: `RKorr`) or A1..A6 (joints, AXISCORR: `AK`, as the
+//!   public ROS drivers' contexts have it): [`correction_space`]. Joint corrections need the
+//!   robot's kinematics ([`RsiCore::new_with_robot`]) and the joints in the telegram (AIPos).
 //!
 //! No sockets and no clocks: the server loop, the replay tool (with the recording's
 //! timestamps), the in-process simulation and the tests drive it alike. No heap allocation per
@@ -25,7 +29,9 @@ use core::time::Duration;
 
 use plan::{Axis, PerAxis, PlanEvaluator};
 
-use crate::engine::{CycleInput, CycleOutput, Engine, EngineConfig, EngineSnapshot};
+use crate::engine::{
+    CorrectionSpace, CycleInput, CycleOutput, Engine, EngineConfig, EngineSnapshot,
+};
 pub use crate::ipoc::Ignored;
 use crate::ipoc::{Continuity, IpocTracker, IpocVerdict};
 use crate::protocol::{EthernetConfig, Root, SlotId, TelegramError, Values, WriteError};
@@ -40,10 +46,13 @@ pub struct CoreConfig {
     /// and `.Z` of the same element are read with it (a plan by arc length needs them; one by
     /// x uses x only).
     pub source: String,
-    /// The RECEIVE element whose X, Y, Z, A, B, C attributes carry the correction.
+    /// The RECEIVE element that carries the correction: with X, Y, Z, A, B, C attributes a
+    /// Cartesian one (POSCORR, `RKorr`), with A1..A6 a joint one (AXISCORR, `AK` in the
+    /// public ROS drivers' contexts; [`correction_space`]).
     pub correction: String,
-    /// In relative mode, a SEND element whose X..C attributes report the correction the
-    /// controller has applied (none by default: the sum already sent is used).
+    /// In relative mode, a SEND element whose X..C attributes (A1..A6 for joint corrections)
+    /// report the correction the controller has applied (none by default: the sum already
+    /// sent is used).
     pub applied: Option<String>,
     /// Decimals written for DOUBLE values.
     pub decimals: u8,
@@ -124,7 +133,7 @@ pub enum CoreError {
         needed: &'static str,
     },
     /// The RECEIVE list lacks a correction element the plan needs.
-    #[error("{config}: the RECEIVE list has no `{tag}`, needed for the plan's axis {axis}")]
+    #[error("{config}: the RECEIVE list has no `{tag}`, needed for the plan's axis {axis}{hint}")]
     MissingCorrection {
         /// The Ethernet config's name.
         config: String,
@@ -132,6 +141,54 @@ pub enum CoreError {
         tag: String,
         /// The plan's axis.
         axis: Axis,
+        /// What to do about it, if something is known (empty or starting with "; ").
+        hint: String,
+    },
+    /// The correction element carries some of A1..A6 but not all.
+    #[error(
+        "{config}: the RECEIVE list has no `{tag}`: a joint correction (AXISCORR) carries A1..A6"
+    )]
+    MissingJointCorrection {
+        /// The Ethernet config's name.
+        config: String,
+        /// The tag looked for.
+        tag: String,
+    },
+    /// Joint corrections, but the SEND list lacks the joints.
+    #[error(
+        "{config}: the SEND list has no `{tag}`, which joint corrections (`{correction}` A1..A6) are computed from: add DEF_AIPos to SEND"
+    )]
+    MissingJoints {
+        /// The Ethernet config's name.
+        config: String,
+        /// The tag looked for.
+        tag: String,
+        /// The correction element.
+        correction: String,
+    },
+    /// Joint corrections without the robot's kinematics.
+    #[error(
+        "{config}: `{correction}` carries joint corrections (A1..A6), which need the robot model's kinematics (RsiCore::new_with_robot)"
+    )]
+    NeedsRobot {
+        /// The Ethernet config's name.
+        config: String,
+        /// The correction element.
+        correction: String,
+    },
+    /// The envelope was made for the other space.
+    #[error(
+        "envelope: its limits are for {limits:?} corrections, but `{correction}` in {config} carries {space:?} ones"
+    )]
+    SpaceMismatch {
+        /// The Ethernet config's name.
+        config: String,
+        /// The correction element.
+        correction: String,
+        /// What the limits are for.
+        limits: CorrectionSpace,
+        /// What the element carries.
+        space: CorrectionSpace,
     },
     /// The engine settings are invalid.
     #[error("envelope: {0}")]
@@ -233,8 +290,10 @@ impl PlanSwap {
     ) -> Result<Self, CoreError> {
         engine.validate().map_err(CoreError::Envelope)?;
         let evaluator = PlanEvaluator::new(plan);
-        check_axes(ethernet, config, evaluator.axes())?;
-        position_slots(ethernet, config, evaluator.by_arc_length())?;
+        let space = correction_space(ethernet, &config.correction)?;
+        check_space(ethernet, config, &engine, space)?;
+        check_axes(ethernet, config, space, evaluator.axes())?;
+        position_slots(ethernet, config, space, evaluator.by_arc_length())?;
         Ok(Self {
             evaluator,
             engine,
@@ -253,17 +312,65 @@ impl PlanSwap {
     }
 }
 
-fn correction_slots(ethernet: &EthernetConfig, config: &CoreConfig) -> PerAxis<Option<SlotId>> {
+/// Whether the RECEIVE element `element` ([`CoreConfig::correction`]) carries a Cartesian correction
+/// (X, Y, Z, A, B, C: POSCORR) or a joint one (A1..A6: AXISCORR, `AK`): joints when it has any
+/// of A1..A6, then all six are required.
+pub fn correction_space(
+    ethernet: &EthernetConfig,
+    element: &str,
+) -> Result<CorrectionSpace, CoreError> {
     let receive = ethernet.receive_layout();
-    PerAxis::from_fn(|axis| receive.slot(&format!("{}.{}", config.correction, axis.attribute())))
+    let tag = |axis: Axis| format!("{element}.{}", CorrectionSpace::Joint.attribute(axis));
+    if !Axis::ALL.iter().any(|a| receive.slot(&tag(*a)).is_some()) {
+        return Ok(CorrectionSpace::Cartesian);
+    }
+    match Axis::ALL.iter().find(|a| receive.slot(&tag(**a)).is_none()) {
+        Some(a) => Err(CoreError::MissingJointCorrection {
+            config: ethernet.source_name().to_string(),
+            tag: tag(*a),
+        }),
+        None => Ok(CorrectionSpace::Joint),
+    }
+}
+
+/// The RECEIVE slots of the correction's six values in `space`.
+fn correction_slots(
+    ethernet: &EthernetConfig,
+    config: &CoreConfig,
+    space: CorrectionSpace,
+) -> PerAxis<Option<SlotId>> {
+    let receive = ethernet.receive_layout();
+    PerAxis::from_fn(|axis| {
+        receive.slot(&format!("{}.{}", config.correction, space.attribute(axis)))
+    })
+}
+
+/// The limits must be for the space the controller's element carries.
+fn check_space(
+    ethernet: &EthernetConfig,
+    config: &CoreConfig,
+    engine: &EngineConfig,
+    space: CorrectionSpace,
+) -> Result<(), CoreError> {
+    if engine.space == space {
+        return Ok(());
+    }
+    Err(CoreError::SpaceMismatch {
+        config: ethernet.source_name().to_string(),
+        correction: config.correction.clone(),
+        limits: engine.space,
+        space,
+    })
 }
 
 /// The reported position's x, y and z slots: `source` (`RIst.X`) and the `.Y` and `.Z` of the
 /// same element; y and z are required for a plan by arc length (the projection onto the
-/// program path needs the whole position).
+/// program path needs the whole position). In joint space the position comes from the
+/// joints: the slots are read when there, required never.
 fn position_slots(
     ethernet: &EthernetConfig,
     config: &CoreConfig,
+    space: CorrectionSpace,
     by_arc_length: bool,
 ) -> Result<[Option<SlotId>; 3], CoreError> {
     let send = ethernet.send_layout();
@@ -271,9 +378,12 @@ fn position_slots(
         config: ethernet.source_name().to_string(),
         tag: tag.to_string(),
     };
-    let x = send
-        .slot(&config.source)
-        .ok_or_else(|| missing(&config.source))?;
+    let Some(x) = send.slot(&config.source) else {
+        return match space {
+            CorrectionSpace::Joint => Ok([None; 3]),
+            CorrectionSpace::Cartesian => Err(missing(&config.source)),
+        };
+    };
     let sibling = |attr: &str| {
         config
             .source
@@ -284,29 +394,65 @@ fn position_slots(
     let (y_tag, z_tag) = (sibling("Y"), sibling("Z"));
     let y = y_tag.as_deref().and_then(|t| send.slot(t));
     let z = z_tag.as_deref().and_then(|t| send.slot(t));
-    if by_arc_length {
+    if by_arc_length && space == CorrectionSpace::Cartesian {
         y.ok_or_else(|| missing(y_tag.as_deref().unwrap_or("<source>.Y")))?;
         z.ok_or_else(|| missing(z_tag.as_deref().unwrap_or("<source>.Z")))?;
     }
     Ok([Some(x), y, z])
 }
 
+/// The reported joints' slots (AIPos A1..A6), when the SEND list has them all.
+fn joint_slots(ethernet: &EthernetConfig) -> Option<[SlotId; 6]> {
+    let send = ethernet.send_layout();
+    let slots: [Option<SlotId>; 6] =
+        std::array::from_fn(|i| send.slot(&format!("AIPos.A{}", i + 1)));
+    slots
+        .iter()
+        .all(Option::is_some)
+        .then(|| slots.map(|s| s.expect("checked")))
+}
+
 fn check_axes(
     ethernet: &EthernetConfig,
     config: &CoreConfig,
+    space: CorrectionSpace,
     axes: impl Iterator<Item = Axis>,
 ) -> Result<(), CoreError> {
-    let correction = correction_slots(ethernet, config);
+    if space == CorrectionSpace::Joint {
+        // correction_space has checked A1..A6: a joint correction moves every joint.
+        return Ok(());
+    }
+    let correction = correction_slots(ethernet, config, space);
     for axis in axes {
         if correction[axis].is_none() {
             return Err(CoreError::MissingCorrection {
                 config: ethernet.source_name().to_string(),
                 tag: format!("{}.{}", config.correction, axis.attribute()),
                 axis,
+                hint: joint_element_hint(ethernet),
             });
         }
     }
     Ok(())
+}
+
+/// A hint for a context whose RECEIVE list carries a joint correction (an element with
+/// A1..A6, as the ROS drivers' `AK`): how to use it.
+fn joint_element_hint(ethernet: &EthernetConfig) -> String {
+    let receive = ethernet.receive_layout();
+    ethernet
+        .receive_elements()
+        .iter()
+        .filter_map(|e| e.tag.strip_suffix(".A1"))
+        .find(|element| {
+            (2..=6).all(|i| receive.slot(&format!("{element}.A{i}")).is_some())
+        })
+        .map(|element| {
+            format!(
+                "; it has `{element}` A1..A6, a joint correction (AXISCORR): set `correction = \"{element}\"` in [protocol]"
+            )
+        })
+        .unwrap_or_default()
 }
 
 /// Small fixed queue of events (no allocation).
@@ -378,22 +524,72 @@ pub struct RsiCore {
 impl RsiCore {
     /// Sets up a session for a controller config and a plan, with the default
     /// [`PeerPolicy`] (any controller, 500 ms timeout).
+    ///
+    /// A controller config whose correction element carries joint corrections (A1..A6) is
+    /// refused here ([`CoreError::NeedsRobot`]): use [`RsiCore::new_with_robot`].
     pub fn new(
         ethernet: EthernetConfig,
         plan: PlanEvaluator,
         engine: EngineConfig,
         config: CoreConfig,
     ) -> Result<Self, CoreError> {
+        Self::build(ethernet, plan, engine, config, None)
+    }
+
+    /// [`RsiCore::new`] for a controller config with Cartesian or joint corrections: `robot`
+    /// gives the controller's kinematics (its DH parameters and tool), which joint
+    /// corrections (AXISCORR, `<AK A1..A6>`) are mapped with ([`crate::joint`]); the envelope
+    /// must be made for the correction's space ([`crate::Envelope::joint_engine_config`] for
+    /// joints). The joints must be in the SEND list (AIPos).
+    pub fn new_with_robot(
+        ethernet: EthernetConfig,
+        plan: PlanEvaluator,
+        engine: EngineConfig,
+        config: CoreConfig,
+        robot: deflection::RobotModel,
+    ) -> Result<Self, CoreError> {
+        Self::build(ethernet, plan, engine, config, Some(robot))
+    }
+
+    fn build(
+        ethernet: EthernetConfig,
+        plan: PlanEvaluator,
+        engine: EngineConfig,
+        config: CoreConfig,
+        robot: Option<deflection::RobotModel>,
+    ) -> Result<Self, CoreError> {
         engine.validate().map_err(CoreError::Envelope)?;
         let send = ethernet.send_layout();
         let receive = ethernet.receive_layout();
-        let source = position_slots(&ethernet, &config, plan.by_arc_length())?;
-        let joint_slots = (1..=6)
-            .map(|i| send.slot(&format!("AIPos.A{i}")))
-            .collect::<Option<Vec<_>>>()
-            .and_then(|v| <[SlotId; 6]>::try_from(v).ok());
-        let correction = correction_slots(&ethernet, &config);
-        check_axes(&ethernet, &config, plan.axes())?;
+        let space = correction_space(&ethernet, &config.correction)?;
+        check_space(&ethernet, &config, &engine, space)?;
+        let source = position_slots(&ethernet, &config, space, plan.by_arc_length())?;
+        let joint_slots = joint_slots(&ethernet);
+        let correction = correction_slots(&ethernet, &config, space);
+        check_axes(&ethernet, &config, space, plan.axes())?;
+        let mapper = match (space, robot) {
+            (CorrectionSpace::Cartesian, _) => None,
+            (CorrectionSpace::Joint, None) => {
+                return Err(CoreError::NeedsRobot {
+                    config: ethernet.source_name().to_string(),
+                    correction: config.correction.clone(),
+                });
+            }
+            (CorrectionSpace::Joint, Some(robot)) => {
+                if joint_slots.is_none() {
+                    let tag = (1..=6)
+                        .map(|i| format!("AIPos.A{i}"))
+                        .find(|t| send.slot(t).is_none())
+                        .unwrap_or_else(|| "AIPos.A1".into());
+                    return Err(CoreError::MissingJoints {
+                        config: ethernet.source_name().to_string(),
+                        tag,
+                        correction: config.correction.clone(),
+                    });
+                }
+                Some(crate::joint::JointMapper::new(robot))
+            }
+        };
         let holds = correction.map(|slot| {
             slot.and_then(|s| receive.slot_def(s))
                 .is_none_or(|def| def.hold_on)
@@ -403,10 +599,9 @@ impl RsiCore {
         } else {
             send.slot(&config.delay)
         };
-        let applied = config
-            .applied
-            .as_ref()
-            .map(|tag| PerAxis::from_fn(|axis| send.slot(&format!("{tag}.{}", axis.attribute()))));
+        let applied = config.applied.as_ref().map(|tag| {
+            PerAxis::from_fn(|axis| send.slot(&format!("{tag}.{}", space.attribute(axis))))
+        });
         let rob = send.new_values();
         let mut sen = receive.new_values();
         // Elements the engine does not drive (digital outputs, Tech values, EStr) are sent as
@@ -416,6 +611,9 @@ impl RsiCore {
         let mut engine = Engine::new(plan, engine);
         engine.set_controller_holds(holds);
         engine.set_wire_decimals(config.decimals);
+        if let Some(m) = mapper {
+            engine.set_joint_mapper(m);
+        }
         Ok(Self {
             engine,
             ipoc,

@@ -6,8 +6,8 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use rsi_proto::{
-    ControllerFilter, CoreConfig, CoreError, EngineConfig, Envelope, EthernetConfig, PeerPolicy,
-    PlanSwap, RsiCore,
+    ControllerFilter, CoreConfig, CoreError, CorrectionSpace, EngineConfig, Envelope,
+    EthernetConfig, PeerPolicy, PlanSwap, RsiCore,
 };
 use serde::Deserialize;
 
@@ -92,7 +92,9 @@ pub struct ServeSettings {
     /// `[online]`: on-line compensation from a force/torque sensor.
     pub online: rsi_proto::online::OnlineSettings,
     /// The robot model file (the planner's: kinematics and joint stiffness), for on-line
-    /// compensation; none = the embedded KR500-2MT model. It should be the model the plan was
+    /// compensation and for joint corrections (`[protocol] correction = "AK"`: the
+    /// kinematics the Cartesian plan is mapped to joints with, which must be the
+    /// controller's); none = the embedded KR500-2MT model. It should be the model the plan was
     /// made with (the plan names its SHA-256).
     pub robot: Option<PathBuf>,
     /// pcapng file to record every datagram into (see the README).
@@ -204,9 +206,43 @@ impl ServeSettings {
         })
     }
 
-    /// The engine settings for a plan: limits derived from it by the `[envelope]` table.
+    /// The engine settings for a plan with Cartesian corrections: limits derived from it by
+    /// the `[envelope]` table.
     pub fn engine_config(&self, plan: &plan::Plan) -> Result<EngineConfig, String> {
         self.envelope.engine_config(plan)
+    }
+
+    /// The robot model: the `robot` file, else the embedded KR500-2MT.
+    pub fn robot_model(&self) -> Result<deflection::RobotModel, SessionError> {
+        match &self.robot {
+            Some(p) => deflection::RobotModel::load(p).map_err(SessionError::Robot),
+            None => Ok(deflection::RobotModel::kr500_2mt()),
+        }
+    }
+
+    /// The engine settings for a plan and a controller config, and the robot model when it
+    /// is needed: Cartesian limits, or joint limits when the config's correction element
+    /// carries A1..A6 ([`rsi_proto::correction_space`]; mapped with the robot model). The
+    /// model is loaded for joint corrections and for on-line compensation only.
+    fn engine_config_for(
+        &self,
+        plan: &plan::Plan,
+        ethernet: &EthernetConfig,
+    ) -> Result<(EngineConfig, Option<deflection::RobotModel>), SessionError> {
+        let space = rsi_proto::correction_space(ethernet, &self.protocol.correction)?;
+        let needs_robot = space == CorrectionSpace::Joint
+            || self.online.mode != rsi_proto::online::OnlineMode::Off;
+        let robot = if needs_robot {
+            Some(self.robot_model()?)
+        } else {
+            None
+        };
+        let engine = match (space, &robot) {
+            (CorrectionSpace::Joint, Some(robot)) => self.envelope.joint_engine_config(plan, robot),
+            _ => self.engine_config(plan),
+        }
+        .map_err(SessionError::Envelope)?;
+        Ok((engine, robot))
     }
 
     /// A plan checked for a swap while serving: the envelope from these settings, the axes
@@ -216,7 +252,9 @@ impl ServeSettings {
         ethernet: &EthernetConfig,
         plan: &plan::Plan,
     ) -> Result<PlanSwap, String> {
-        let engine = self.engine_config(plan)?;
+        let (engine, _) = self
+            .engine_config_for(plan, ethernet)
+            .map_err(|e| e.to_string())?;
         PlanSwap::prepare(ethernet, &self.protocol, plan, engine).map_err(|e| e.to_string())
     }
 
@@ -228,21 +266,23 @@ impl ServeSettings {
         plan: &plan::Plan,
         ethernet: EthernetConfig,
     ) -> Result<RsiCore, SessionError> {
-        let engine = self.engine_config(plan).map_err(SessionError::Envelope)?;
         let policy = self.peer_policy().map_err(SessionError::Controller)?;
-        let core = RsiCore::new(
-            ethernet,
-            plan::PlanEvaluator::new(plan),
-            engine,
-            self.protocol.clone(),
-        )?
-        .with_policy(policy);
-        if self.online.mode == rsi_proto::online::OnlineMode::Off {
-            return Ok(core);
+        let (engine, robot) = self.engine_config_for(plan, &ethernet)?;
+        let evaluator = plan::PlanEvaluator::new(plan);
+        let core = match &robot {
+            Some(r) => RsiCore::new_with_robot(
+                ethernet,
+                evaluator,
+                engine,
+                self.protocol.clone(),
+                r.clone(),
+            )?,
+            None => RsiCore::new(ethernet, evaluator, engine, self.protocol.clone())?,
         }
-        let robot = match &self.robot {
-            Some(p) => deflection::RobotModel::load(p).map_err(SessionError::Robot)?,
-            None => deflection::RobotModel::kr500_2mt(),
+        .with_policy(policy);
+        let Some(robot) = robot.filter(|_| self.online.mode != rsi_proto::online::OnlineMode::Off)
+        else {
+            return Ok(core);
         };
         Ok(core.with_online(
             self.online.clone(),

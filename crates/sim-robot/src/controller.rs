@@ -9,7 +9,10 @@
 //! `timeout_budget` rejected replies in a row break the connection off, as the ETHERNET object's
 //! Timeout does on a real controller ("answer from server missed"); so does
 //! `<EStr>Error: ...</EStr>`. Corrections are applied in absolute or relative mode and capped
-//! at the controller's own limits (silently, as KUKA's POSCORR limits do).
+//! at the controller's own limits (silently, as KUKA's POSCORR and AXISCORR limits do): a
+//! Cartesian one (POSCORR, `RKorr` X..C) or a joint one (AXISCORR, `AK` A1..A6, as the public
+//! ROS drivers' contexts have it), whichever the RECEIVE element named by
+//! [`ControllerSettings::correction`] carries.
 //!
 //! Fault injection: [`ControllerSettings::restart_at_cycles`] restarts the RSI context before
 //! the given telegrams, as a controller does after RSI_OFF/RSI_ON or a reboot: the IPOC jumps
@@ -17,7 +20,7 @@
 
 use deflection::{Joints, KukaPose};
 use plan::{Axis, PerAxis};
-use rsi_proto::engine::CorrectionMode;
+use rsi_proto::engine::{CorrectionMode, CorrectionSpace};
 use rsi_proto::protocol::{EthernetConfig, Root, SlotId, Values};
 
 /// The controller's settings.
@@ -29,16 +32,25 @@ pub struct ControllerSettings {
     pub ipoc_step: u64,
     /// How corrections are applied.
     pub mode: CorrectionMode,
-    /// The RECEIVE element carrying the Cartesian correction (X..C attributes).
+    /// The RECEIVE element carrying the correction: X..C attributes (Cartesian, POSCORR) or
+    /// A1..A6 (joints, AXISCORR).
     pub correction: String,
     /// The controller's own limit on |total correction| per axis x, y, z (mm), A, B, C (deg).
     pub limits: PerAxis<f64>,
+    /// The controller's own limit on |total joint correction| per joint A1..A6 (degrees).
+    #[serde(default = "default_joint_limits")]
+    pub joint_limits: [f64; 6],
     /// Rejected replies in a row tolerated before breaking off (the ETHERNET object's Timeout).
     pub timeout_budget: u32,
     /// Fault injection: before the telegram with this index (0-based count of telegrams
     /// sent), the RSI context restarts: IPOC back to `ipoc_start`, correction and Delay at 0.
     #[serde(default)]
     pub restart_at_cycles: Vec<u64>,
+}
+
+/// The AXISCORR limits of the simulated controller: ±5° per joint (KUKA's example limit).
+fn default_joint_limits() -> [f64; 6] {
+    [5.0; 6]
 }
 
 impl Default for ControllerSettings {
@@ -49,6 +61,7 @@ impl Default for ControllerSettings {
             mode: CorrectionMode::Absolute,
             correction: "RKorr".into(),
             limits: PerAxis::new([100.0, 100.0, 100.0, 10.0, 10.0, 10.0]),
+            joint_limits: default_joint_limits(),
             timeout_budget: 100,
             restart_at_cycles: Vec::new(),
         }
@@ -119,6 +132,8 @@ pub struct KukaController {
     sen: Values,
     ipoc: u64,
     started: bool,
+    /// Cartesian (RKorr) or joint (AK) corrections.
+    space: CorrectionSpace,
     correction_slots: PerAxis<Option<SlotId>>,
     /// SEND slots: RIst, RSol, AIPos, ASPos (6 each) and Delay.D.
     report_slots: [[Option<SlotId>; 6]; 4],
@@ -144,8 +159,15 @@ impl KukaController {
         let rob = ethernet.send_layout().new_values();
         let sen = ethernet.receive_layout().new_values();
         let receive = ethernet.receive_layout();
+        // A context with some but not all of A1..A6 corrects the joints it has.
+        let space = rsi_proto::correction_space(&ethernet, &settings.correction)
+            .unwrap_or(CorrectionSpace::Joint);
         let correction_slots = PerAxis::from_fn(|axis| {
-            receive.slot(&format!("{}.{}", settings.correction, axis.attribute()))
+            receive.slot(&format!(
+                "{}.{}",
+                settings.correction,
+                space.attribute(axis)
+            ))
         });
         let hold_on = correction_slots
             .map(|slot| slot.is_some_and(|s| receive.slot_def(s).is_some_and(|d| d.hold_on)));
@@ -171,6 +193,7 @@ impl KukaController {
             rob,
             sen,
             started: false,
+            space,
             correction_slots,
             estr,
             last_values: PerAxis::splat(0.0),
@@ -193,7 +216,13 @@ impl KukaController {
         self.broke_off.as_deref()
     }
 
-    /// The total correction applied (base frame; mm, degrees).
+    /// Whether the correction is Cartesian (RKorr) or in joints (AK).
+    pub fn space(&self) -> CorrectionSpace {
+        self.space
+    }
+
+    /// The total correction applied: Cartesian x, y, z (mm), A, B, C (degrees, base frame),
+    /// or in joint space A1..A6 (degrees, the value at `Axis::ALL[i]` is joint A(i+1)).
     pub fn correction(&self) -> PerAxis<f64> {
         self.total
     }
@@ -328,7 +357,10 @@ impl KukaController {
         }
         let mut limited = false;
         for i in Axis::ALL {
-            let lim = self.settings.limits[i];
+            let lim = match self.space {
+                CorrectionSpace::Cartesian => self.settings.limits[i],
+                CorrectionSpace::Joint => self.settings.joint_limits[i.index()],
+            };
             let next = match self.settings.mode {
                 CorrectionMode::Absolute => values[i],
                 CorrectionMode::Relative => self.total[i] + values[i],

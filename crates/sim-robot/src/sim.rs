@@ -16,8 +16,9 @@
 //! its points and the controller's interpolation of it in between; what remains is the sag's
 //! departure from that along the seam, and its change under the process load.
 
-use deflection::{Configuration, KukaPose, RobotModel};
+use deflection::{Configuration, Joints, KukaPose, RobotModel};
 use nalgebra::Vector3;
+use rsi_proto::engine::CorrectionSpace;
 use rsi_proto::protocol::EthernetConfig;
 
 use crate::controller::{ControllerSettings, KukaController, ReportedState, Verdict};
@@ -206,7 +207,8 @@ pub struct CycleRecord {
     pub force_n: f64,
     /// Force set point, N.
     pub setpoint_n: f64,
-    /// RSI correction applied, y (mm).
+    /// RSI correction applied, y (mm); with joint corrections (AK) the Cartesian correction
+    /// they amount to at the commanded pose (likewise z and B).
     pub corr_y_mm: f64,
     /// RSI correction applied, z (mm).
     pub corr_z_mm: f64,
@@ -426,26 +428,53 @@ impl Simulation {
         let t = self.cycle as f64 * self.config.cycle_s;
         let length = self.path.length_mm();
         let (phase, setpoint, s) = self.config.program.at(t, length);
-        let corr = self.controller.correction().into_array();
-        let mut pose = plan::apply_correction(&self.path.pose_at_s(s * length), &corr);
-        // The force controller's offset along the commanded tool z.
-        let tool_z = pose.to_isometry().rotation * Vector3::z();
+        let correction = self.controller.correction().into_array();
+        let program = self.path.pose_at_s(s * length);
         let off = self.force.offset_mm();
-        pose.x += off * tool_z.x;
-        pose.y += off * tool_z.y;
-        pose.z += off * tool_z.z;
-        let q_cmd = match self
-            .config
-            .model
-            .inverse_pose(&pose, self.config.configuration)
-        {
-            Ok(q) => q,
-            Err(error) => {
-                self.stopped = Some(format!("commanded pose unreachable: {error}"));
-                return Err(SimError::Unreachable {
-                    cycle: self.cycle,
-                    error,
-                });
+        // The force controller's offset along the commanded tool z.
+        let offset = |mut pose: KukaPose| {
+            let tool_z = pose.to_isometry().rotation * Vector3::z();
+            pose.x += off * tool_z.x;
+            pose.y += off * tool_z.y;
+            pose.z += off * tool_z.z;
+            pose
+        };
+        let unreachable = |this: &mut Self, error: deflection::IkError| {
+            this.stopped = Some(format!("commanded pose unreachable: {error}"));
+            SimError::Unreachable {
+                cycle: this.cycle,
+                error,
+            }
+        };
+        let (q_cmd, pose, corr) = match self.controller.space() {
+            CorrectionSpace::Cartesian => {
+                // POSCORR: the correction applied to the program's pose, then the offset.
+                let pose = offset(plan::apply_correction(&program, &correction));
+                match self
+                    .config
+                    .model
+                    .inverse_pose(&pose, self.config.configuration)
+                {
+                    Ok(q) => (q, pose, correction),
+                    Err(error) => return Err(unreachable(self, error)),
+                }
+            }
+            CorrectionSpace::Joint => {
+                // AXISCORR: the program's joints (its pose with the offset), plus AK.
+                let commanded = offset(program);
+                let q_prog = match self
+                    .config
+                    .model
+                    .inverse_pose(&commanded, self.config.configuration)
+                {
+                    Ok(q) => q,
+                    Err(error) => return Err(unreachable(self, error)),
+                };
+                let q = q_prog + Joints::from_fn(|i, _| correction[i].to_radians());
+                let pose = self.config.model.forward_pose(&q);
+                // The Cartesian correction it amounts to, for the records.
+                let corr = plan::correction::correction_between(&commanded, &pose);
+                (q, pose, corr)
             }
         };
         let guess = self.last.map_or(0.0, |l| l.axial_n);

@@ -47,6 +47,15 @@ pub const DEFAULT_ETHERNET_CONFIG_XML: &str = include_str!("default_ethernet_con
 /// compensation (`config/kuka/RSI_EthernetConfig_fts.xml` is the same file).
 pub const FTS_ETHERNET_CONFIG_XML: &str = include_str!("fts_ethernet_config.xml");
 
+/// The default config with a joint correction instead of the Cartesian one: RECEIVE `AK.A1`
+/// ... `AK.A6` (AXISCORR, degrees), as the public ROS drivers' contexts have it
+/// (`config/kuka/RSI_EthernetConfig_ak.xml` is the same file).
+pub const AK_ETHERNET_CONFIG_XML: &str = include_str!("ak_ethernet_config.xml");
+
+/// [`FTS_ETHERNET_CONFIG_XML`] with the joint correction `AK.A1` ... `AK.A6` in RECEIVE: on-line
+/// compensation with joint corrections.
+pub const AK_FTS_ETHERNET_CONFIG_XML: &str = include_str!("ak_fts_ethernet_config.xml");
+
 /// The type of a value as the config declares it (`TYPE`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum ValueType {
@@ -192,6 +201,20 @@ impl EthernetConfig {
     pub fn with_force_sensor() -> EthernetConfig {
         EthernetConfig::from_xml(FTS_ETHERNET_CONFIG_XML, "fts_ethernet_config.xml")
             .expect("the embedded config with a force/torque sensor is valid")
+    }
+
+    /// The embedded config for joint corrections ([`AK_ETHERNET_CONFIG_XML`]): the default
+    /// SEND list; RECEIVE `AK.A1` ... `AK.A6` (DOUBLE, channels 1..6, HOLDON 1).
+    pub fn with_axis_correction() -> EthernetConfig {
+        EthernetConfig::from_xml(AK_ETHERNET_CONFIG_XML, "ak_ethernet_config.xml")
+            .expect("the embedded config with joint corrections is valid")
+    }
+
+    /// The embedded config with a force/torque sensor and joint corrections
+    /// ([`AK_FTS_ETHERNET_CONFIG_XML`]).
+    pub fn with_axis_correction_and_force_sensor() -> EthernetConfig {
+        EthernetConfig::from_xml(AK_FTS_ETHERNET_CONFIG_XML, "ak_fts_ethernet_config.xml")
+            .expect("the embedded config with a sensor and joint corrections is valid")
     }
 
     /// The embedded default ([`DEFAULT_ETHERNET_CONFIG_XML`]): SEND `DEF_RIst`, `DEF_RSol`,

@@ -46,8 +46,8 @@ mod values;
 mod write;
 
 pub use config::{
-    DEFAULT_ETHERNET_CONFIG_XML, ElementDef, EthernetConfig, FTS_ETHERNET_CONFIG_XML, Index,
-    Section, ValueType,
+    AK_ETHERNET_CONFIG_XML, AK_FTS_ETHERNET_CONFIG_XML, DEFAULT_ETHERNET_CONFIG_XML, ElementDef,
+    EthernetConfig, FTS_ETHERNET_CONFIG_XML, Index, Section, ValueType,
 };
 pub use error::{ConfigError, ConfigErrorKind};
 pub use layout::{Layout, Root, SlotDef, SlotId, WireAttribute, WireElement};

@@ -1,0 +1,37 @@
+<ROOT>
+   <!-- fsw-rsi RSI Ethernet config with a force/torque sensor and joint corrections: the
+        sensor's six values in SEND as in RSI_EthernetConfig_fts.xml, the reply a joint
+        correction (AXISCORR, AK A1..A6). For [online] mode = "residual" with [protocol]
+        correction = "AK". -->
+   <CONFIG>
+      <IP_NUMBER>127.0.0.1</IP_NUMBER>   <!-- the PC running fsw-rsi serve -->
+      <PORT>49152</PORT>                 <!-- UDP port of fsw-rsi serve -->
+      <SENTYPE>ImFree</SENTYPE>          <!-- Type of every <Sen> reply -->
+      <ONLYSEND>FALSE</ONLYSEND>         <!-- FALSE: the robot expects a reply every cycle -->
+   </CONFIG>
+   <SEND>
+      <ELEMENTS>
+         <ELEMENT TAG="DEF_RIst" TYPE="DOUBLE" INDX="INTERNAL" />   <!-- actual TCP X Y Z (mm) A B C (deg), base -->
+         <ELEMENT TAG="DEF_RSol" TYPE="DOUBLE" INDX="INTERNAL" />   <!-- setpoint TCP, same units -->
+         <ELEMENT TAG="DEF_AIPos" TYPE="DOUBLE" INDX="INTERNAL" />  <!-- actual axes A1..A6 (deg) -->
+         <ELEMENT TAG="DEF_ASPos" TYPE="DOUBLE" INDX="INTERNAL" />  <!-- setpoint axes A1..A6 (deg) -->
+         <ELEMENT TAG="DEF_Delay" TYPE="LONG" INDX="INTERNAL" />    <!-- late replies counted by the robot -->
+         <ELEMENT TAG="FTS.Fx" TYPE="DOUBLE" INDX="1" />  <!-- sensor force x (N), sensor frame -->
+         <ELEMENT TAG="FTS.Fy" TYPE="DOUBLE" INDX="2" />  <!-- sensor force y (N) -->
+         <ELEMENT TAG="FTS.Fz" TYPE="DOUBLE" INDX="3" />  <!-- sensor force z (N) -->
+         <ELEMENT TAG="FTS.Mx" TYPE="DOUBLE" INDX="4" />  <!-- sensor torque x (N m) -->
+         <ELEMENT TAG="FTS.My" TYPE="DOUBLE" INDX="5" />  <!-- sensor torque y (N m) -->
+         <ELEMENT TAG="FTS.Mz" TYPE="DOUBLE" INDX="6" />  <!-- sensor torque z (N m) -->
+      </ELEMENTS>
+   </SEND>
+   <RECEIVE>
+      <ELEMENTS>
+         <ELEMENT TAG="AK.A1" TYPE="DOUBLE" INDX="1" HOLDON="1" />  <!-- correction A1 (deg) -->
+         <ELEMENT TAG="AK.A2" TYPE="DOUBLE" INDX="2" HOLDON="1" />  <!-- correction A2 (deg) -->
+         <ELEMENT TAG="AK.A3" TYPE="DOUBLE" INDX="3" HOLDON="1" />  <!-- correction A3 (deg) -->
+         <ELEMENT TAG="AK.A4" TYPE="DOUBLE" INDX="4" HOLDON="1" />  <!-- correction A4 (deg) -->
+         <ELEMENT TAG="AK.A5" TYPE="DOUBLE" INDX="5" HOLDON="1" />  <!-- correction A5 (deg) -->
+         <ELEMENT TAG="AK.A6" TYPE="DOUBLE" INDX="6" HOLDON="1" />  <!-- correction A6 (deg) -->
+      </ELEMENTS>
+   </RECEIVE>
+</ROOT>
