@@ -1,9 +1,17 @@
 //! Loopback round trip of `fsw-rsi serve`'s loop against a bare UDP echo, measured in one run
-//! and interleaved sample by sample: both servers pinned to CPU 0, the client pinned to CPU 1;
-//! back to back and at 4 ms pacing; without and with a CPU hog on the servers' core.
+//! and interleaved sample by sample. Both servers get the real-time treatment `serve` gives
+//! itself (SCHED_FIFO priority 80, pinned to CPU 0, memory locked, through
+//! `rsi_server::server::apply_realtime`); the client, in the controller's place, is SCHED_FIFO
+//! 80 pinned to CPU 1. Cases: back to back and at 4 ms pacing; without a CPU hog, with one on
+//! the servers' core and with one on the client's core (a normal-priority busy loop). Prints
+//! the median, p99, p99.9 and max of both and their ratios (serve over echo).
 //!
 //! Run: `cargo bench -p rsi-server --bench loopback` (prints a table; `-- --samples N` to change
-//! the number of samples per case, default 3000).
+//! the number of samples per case, default 3000 back to back, at most 1500 paced).
+//!
+//! A second table (issue 16): the live monitor's cost to the loop. Two identical `serve` loops on
+//! CPU 0, one publishing into the monitor while a stream client and, when chromium is installed,
+//! the status page in headless chromium are attached, interleaved the same way.
 
 use std::net::{SocketAddr, UdpSocket};
 use std::sync::Arc;
@@ -11,24 +19,16 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use hdrhistogram::Histogram;
-use rsi_proto::engine::EngineConfig;
-use rsi_proto::protocol::EthernetConfig;
-use rsi_proto::session::{CoreConfig, RsiCore};
-use rsi_server::server::{RealtimeOptions, Server, ServerOptions, apply_realtime};
+use rsi_server::server::{Server, ServerOptions};
+
+mod common;
+use common::{lock_memory, normal_scheduler, realtime, spawn_hog};
 
 const TELEGRAM: &[u8] =
     include_bytes!("../../../testdata/rsi-configs/kuka-rsi_MathiasBalling/kr10_monitor_first.xml");
 
-fn pin(cpu: usize) {
-    let w = apply_realtime(&RealtimeOptions {
-        fifo_priority: 0,
-        lock_memory: false,
-        cpu: Some(cpu),
-    });
-    for w in w {
-        eprintln!("warning: {w}");
-    }
-}
+/// SCHED_FIFO priority of the servers and the client (`serve`'s default).
+const FIFO: i32 = 80;
 
 fn spawn_echo(stop: Arc<AtomicBool>) -> SocketAddr {
     let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
@@ -36,7 +36,7 @@ fn spawn_echo(stop: Arc<AtomicBool>) -> SocketAddr {
         .unwrap();
     let addr = sock.local_addr().unwrap();
     std::thread::spawn(move || {
-        pin(0);
+        realtime(0, FIFO);
         let mut buf = vec![0u8; 65536];
         while !stop.load(Ordering::Relaxed) {
             if let Ok((n, from)) = sock.recv_from(&mut buf) {
@@ -48,18 +48,7 @@ fn spawn_echo(stop: Arc<AtomicBool>) -> SocketAddr {
 }
 
 fn spawn_serve(stop: Arc<AtomicBool>) -> SocketAddr {
-    let plan = plan::paper_plan();
-    let core = RsiCore::new(
-        EthernetConfig::default_imfree(),
-        plan::PlanEvaluator::new(&plan),
-        EngineConfig::from_plan(&plan),
-        CoreConfig::default(),
-    )
-    .unwrap()
-    .with_policy(rsi_proto::PeerPolicy {
-        session_timeout: Duration::from_secs(3600),
-        ..Default::default()
-    });
+    let core = common::serve_core(Duration::from_secs(3600));
     let server = Server::bind(
         core,
         ServerOptions {
@@ -70,20 +59,10 @@ fn spawn_serve(stop: Arc<AtomicBool>) -> SocketAddr {
     .unwrap();
     let addr = server.local_addr().unwrap();
     std::thread::spawn(move || {
-        pin(0);
+        realtime(0, FIFO);
         let _ = server.run(&stop, |_, _, _, _| {});
     });
     addr
-}
-
-fn spawn_hog(cpu: usize, stop: Arc<AtomicBool>) {
-    std::thread::spawn(move || {
-        pin(cpu);
-        let mut x = 0u64;
-        while !stop.load(Ordering::Relaxed) {
-            x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(1));
-        }
-    });
 }
 
 struct Stats {
@@ -148,6 +127,149 @@ fn measure(
     (stats(&he, lost_e), stats(&hs, lost_s))
 }
 
+/// Two identical `serve` loops pinned to CPU 0, the second publishing into a live monitor
+/// that serves a stream client (and the page in headless chromium when installed). The
+/// monitor's runtime is started by the caller's thread, before it pins itself.
+struct MonitorCase {
+    plain: SocketAddr,
+    monitored: SocketAddr,
+    monitor: monitor::Monitor,
+    browser: Option<test_support::cdp::Chromium>,
+}
+
+fn spawn_monitor_case(stop: Arc<AtomicBool>) -> MonitorCase {
+    let settings = rsi_server::settings::ServeSettings {
+        session_timeout_ms: 3_600_000,
+        ..Default::default()
+    };
+    let (publisher, feed) = monitor::channel(monitor::DEFAULT_CAPACITY);
+    let session = settings.load_session().unwrap();
+    let info = monitor::MonitorInfo::new("loopback bench").with_plan("paper", &session.plan);
+    let monitor = monitor::Monitor::start(
+        feed,
+        info,
+        monitor::MonitorOptions {
+            listen: Some("127.0.0.1:0".parse().unwrap()),
+            ..monitor::MonitorOptions::default()
+        },
+    )
+    .unwrap();
+    let http = monitor.local_addr().unwrap();
+    let mut addrs = Vec::new();
+    for mut publisher in [None, Some(publisher)] {
+        let server = Server::bind(
+            settings.load_session().unwrap().core,
+            ServerOptions {
+                listen: "127.0.0.1:0".parse().unwrap(),
+                ..ServerOptions::default()
+            },
+        )
+        .unwrap();
+        addrs.push(server.local_addr().unwrap());
+        let stop = stop.clone();
+        std::thread::spawn(move || {
+            realtime(0, MONITOR_CASE_FIFO);
+            let _ = server.run_with_monitor(&stop, publisher.as_mut(), |_, _, _, _| {});
+        });
+    }
+    // A stream client that reads and drops every sample until the monitor stops.
+    std::thread::spawn(move || {
+        let mut events = test_support::http::EventStream::open(http);
+        while !events.ends_within(Duration::from_millis(200)) {}
+    });
+    let browser = std::process::Command::new("chromium")
+        .arg("--version")
+        .output()
+        .is_ok()
+        .then(|| {
+            let mut page =
+                test_support::cdp::Chromium::launch(&format!("http://{http}/"), 1400, 1250);
+            page.wait_for(
+                "(() => { const e = document.getElementById('conn'); \
+                 return e !== null && e.textContent === 'live'; })()",
+                "the page's stream connected",
+            );
+            page
+        });
+    MonitorCase {
+        plain: addrs[0],
+        monitored: addrs[1],
+        monitor,
+        browser,
+    }
+}
+
+/// SCHED_FIFO priority of both loops and the client in the monitor table, as `serve` runs:
+/// the monitor's runtime threads, on the normal scheduler, then cannot delay the loop, and the
+/// machine's other load (this 2-core machine is shared) does not decide the p99.
+const MONITOR_CASE_FIFO: i32 = 80;
+
+/// The calling thread on SCHED_FIFO `fifo`, where it runs (not pinned).
+fn set_fifo(fifo: i32) {
+    for w in rsi_server::server::apply_realtime(&rsi_server::server::RealtimeOptions {
+        fifo_priority: fifo,
+        lock_memory: false,
+        cpu: None,
+    }) {
+        eprintln!("warning: {w}");
+    }
+}
+
+/// The monitor table: plain serve against serve with the monitor on, interleaved, the client
+/// on SCHED_FIFO for this table only.
+fn measure_monitor(case: MonitorCase, sock: &UdpSocket, samples: usize, ipoc: &mut u64) {
+    set_fifo(MONITOR_CASE_FIFO);
+    measure(sock, case.plain, case.monitored, 200, None, ipoc);
+    println!(
+        "the live monitor's cost, µs (both loops on CPU 0, client on CPU 1, all three SCHED_FIFO {MONITOR_CASE_FIFO}, {samples} samples each, interleaved; attached: a stream client{})",
+        if case.browser.is_some() {
+            " and the page in headless chromium"
+        } else {
+            " (chromium not installed: no browser)"
+        }
+    );
+    println!(
+        "{:<28} {:>26} {:>26} {:>16}",
+        "case", "monitor off med/p99/p99.9/max", "monitor on med/p99/p99.9/max", "ratio med/p99"
+    );
+    for (name, pacing) in [
+        ("back to back", None),
+        ("4 ms pacing", Some(Duration::from_millis(4))),
+    ] {
+        let n = if pacing.is_some() {
+            samples.min(1500)
+        } else {
+            samples
+        };
+        let (off, on) = measure(sock, case.plain, case.monitored, n, pacing, ipoc);
+        println!(
+            "{:<28} {:>6.1}/{:>6.1}/{:>6.1}/{:>7.1} {:>6.1}/{:>6.1}/{:>6.1}/{:>7.1} {:>7.2}/{:>6.2}{}",
+            name,
+            off.median,
+            off.p99,
+            off.p999,
+            off.max,
+            on.median,
+            on.p99,
+            on.p999,
+            on.max,
+            on.median / off.median,
+            on.p99 / off.p99,
+            if off.lost + on.lost > 0 {
+                format!("  lost: off {} on {}", off.lost, on.lost)
+            } else {
+                String::new()
+            }
+        );
+    }
+    // Ended before the other table, which they would disturb; the client back on the normal
+    // scheduler, as the other table measures it.
+    normal_scheduler();
+    drop(case.browser);
+    case.monitor.stop();
+    println!();
+}
+
 fn main() {
     let mut samples = 3000usize;
     let args: Vec<String> = std::env::args().collect();
@@ -160,37 +282,42 @@ fn main() {
     if args.iter().any(|a| a == "--list") {
         return;
     }
+    // Memory locked for the whole process, as `serve` does.
+    lock_memory();
     let stop = Arc::new(AtomicBool::new(false));
     let echo = spawn_echo(stop.clone());
     let serve = spawn_serve(stop.clone());
-    pin(1);
+    // Before this thread pins itself: the monitor's runtime threads are not pinned.
+    let monitor_case = spawn_monitor_case(stop.clone());
+    realtime(1, FIFO);
     // One client socket for the whole run: the server locks its session to the first address.
     let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
     sock.set_read_timeout(Some(Duration::from_millis(200)))
         .unwrap();
     let mut ipoc = 3_312_758u64;
+    measure_monitor(monitor_case, &sock, samples, &mut ipoc);
     // Warm up both paths.
     measure(&sock, echo, serve, 200, None, &mut ipoc);
     println!(
-        "loopback round trip, µs (servers on CPU 0, client on CPU 1, {samples} samples each, interleaved)"
+        "loopback round trip, µs (echo and serve SCHED_FIFO {FIFO} on CPU 0, client SCHED_FIFO {FIFO} \
+         on CPU 1, memory locked; {samples} samples each back to back, interleaved)"
     );
     println!(
-        "{:<28} {:>26} {:>26} {:>16}",
-        "case", "bare echo med/p99/p99.9/max", "serve med/p99/p99.9/max", "ratio med/p99"
+        "{:<30} {:>30} {:>30} {:>24}",
+        "case", "bare echo med/p99/p99.9/max", "serve med/p99/p99.9/max", "ratio med/p99/p99.9/max"
     );
+    let pace = Some(Duration::from_millis(4));
     for (name, pacing, hog) in [
-        ("back to back", None, false),
-        ("4 ms pacing", Some(Duration::from_millis(4)), false),
-        ("back to back, hog on CPU 0", None, true),
-        (
-            "4 ms pacing, hog on CPU 0",
-            Some(Duration::from_millis(4)),
-            true,
-        ),
+        ("back to back", None, None),
+        ("4 ms pacing", pace, None),
+        ("back to back, hog on CPU 0", None, Some(0)),
+        ("4 ms pacing, hog on CPU 0", pace, Some(0)),
+        ("back to back, hog on CPU 1", None, Some(1)),
+        ("4 ms pacing, hog on CPU 1", pace, Some(1)),
     ] {
         let hog_stop = Arc::new(AtomicBool::new(false));
-        if hog {
-            spawn_hog(0, hog_stop.clone());
+        if let Some(cpu) = hog {
+            spawn_hog(cpu, hog_stop.clone());
             std::thread::sleep(Duration::from_millis(50));
         }
         let n = if pacing.is_some() {
@@ -201,7 +328,7 @@ fn main() {
         let (e, s) = measure(&sock, echo, serve, n, pacing, &mut ipoc);
         hog_stop.store(true, Ordering::Relaxed);
         println!(
-            "{:<28} {:>6.1}/{:>6.1}/{:>6.1}/{:>7.1} {:>6.1}/{:>6.1}/{:>6.1}/{:>7.1} {:>7.2}/{:>6.2}{}",
+            "{:<30} {:>6.1}/{:>6.1}/{:>6.1}/{:>8.1} {:>6.1}/{:>6.1}/{:>6.1}/{:>8.1} {:>5.2}/{:>5.2}/{:>5.2}/{:>5.2}{}",
             name,
             e.median,
             e.p99,
@@ -213,6 +340,8 @@ fn main() {
             s.max,
             s.median / e.median,
             s.p99 / e.p99,
+            s.p999 / e.p999,
+            s.max / e.max,
             if e.lost + s.lost > 0 {
                 format!("  lost: echo {} serve {}", e.lost, s.lost)
             } else {
