@@ -316,9 +316,13 @@ fn check_report(
             "controller = \"any\": any address is answered (a session locks to the first one); set `controller` to restrict".into(),
         );
     }
+    let space = engine.space;
+    let joint = space == rsi_proto::CorrectionSpace::Joint;
+    let correction = settings.protocol_for(&session.ethernet).correction;
     for (axis, limit) in engine.limits.iter() {
         let needed = poscorr.axes[axis.index()];
-        if limit.total > needed + 1e-9 {
+        // Joint corrections (AXISCORR) are not limited by POSCORR.
+        if !joint && limit.total > needed + 1e-9 {
             warnings.push(format!(
                 "envelope {axis} total ±{:.3} {u} exceeds the POSCORR limit ±{needed:.3} {u} the plan needs: a correction the server allows would make the controller's POSCORR stop the robot (lower [envelope] or raise POSCORR)",
                 limit.total,
@@ -327,7 +331,7 @@ fn check_report(
         }
     }
     if engine.mode == rsi_proto::CorrectionMode::Relative {
-        let prefix = format!("{}.", settings.protocol.correction);
+        let prefix = format!("{correction}.");
         for e in session.ethernet.receive_elements() {
             if e.hold_on && e.tag.starts_with(&prefix) {
                 warnings.push(format!(
@@ -353,7 +357,7 @@ fn check_report(
             .iter()
             .map(|(a, l)| {
                 (
-                    a.to_string(),
+                    space.label(a).to_string(),
                     serde_json::json!({ "total": l.total, "per_cycle": l.per_cycle }),
                 )
             })
@@ -378,6 +382,7 @@ fn check_report(
             },
             "listen": settings.listen.to_string(),
             "controller": settings.controller,
+            "correction": { "element": correction, "space": space },
             "envelope": {
                 "mode": engine.mode,
                 "ramp_in_cycles": engine.ramp_in_cycles,
@@ -403,7 +408,6 @@ fn check_report(
         println!("{v}");
         return Ok(());
     }
-    let unit = |a: plan::Axis| a.unit();
     println!(
         "settings: {}",
         config.map_or_else(|| "<built-in defaults>".into(), |c| c.display().to_string())
@@ -437,25 +441,40 @@ fn check_report(
         engine.ramp_out_cycles,
         engine.restart_gap_cycles
     );
+    println!(
+        "correction: `{correction}` ({})",
+        if joint {
+            "joints A1..A6, AXISCORR"
+        } else {
+            "Cartesian X..C, POSCORR"
+        }
+    );
     println!("  limits (total, per cycle):");
     for (a, l) in engine.limits.iter() {
         if l.total > 0.0 {
             println!(
                 "    {:<2} ±{:.3} / {:.3} {}",
-                a.attribute(),
+                space.attribute(a),
                 l.total,
                 l.per_cycle,
-                unit(a)
+                space.unit(a)
             );
         } else {
-            println!("    {:<2} not corrected", a.attribute());
+            println!("    {:<2} not corrected", space.attribute(a));
         }
     }
-    println!(
-        "POSCORR limits the plan needs (largest |correction| + {POSCORR_MARGIN_MM} mm / {POSCORR_MARGIN_DEG} deg):"
-    );
-    for line in poscorr.lines() {
-        println!("    {line}");
+    if joint {
+        println!(
+            "AXISCORR limits the plan needs: the joint limits above (the plan's largest |joint correction| + {} deg)",
+            settings.envelope.joint_margin_deg
+        );
+    } else {
+        println!(
+            "POSCORR limits the plan needs (largest |correction| + {POSCORR_MARGIN_MM} mm / {POSCORR_MARGIN_DEG} deg):"
+        );
+        for line in poscorr.lines() {
+            println!("    {line}");
+        }
     }
     match &monitor {
         Some(m) => println!(

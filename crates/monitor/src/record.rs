@@ -43,6 +43,7 @@ fn flags_to_bits(f: &CycleFlags, degraded: bool) -> u32 {
         degraded,
         f.projection_fallback,
         f.online_fallback,
+        f.ik_failed,
     ]
     .iter()
     .enumerate()
@@ -66,13 +67,14 @@ fn flags_from_bits(bits: u32) -> (CycleFlags, bool) {
             plan_swapped: b(10),
             projection_fallback: b(12),
             online_fallback: b(13),
+            ik_failed: b(14),
         },
         b(11),
     )
 }
 
 fn ser_flags<S: Serializer>(f: &CycleFlags, s: S) -> Result<S::Ok, S::Error> {
-    let mut m = s.serialize_map(Some(13))?;
+    let mut m = s.serialize_map(Some(14))?;
     m.serialize_entry("new_session", &f.new_session)?;
     m.serialize_entry("restart", &f.restart)?;
     m.serialize_entry("resumed", &f.resumed)?;
@@ -86,6 +88,7 @@ fn ser_flags<S: Serializer>(f: &CycleFlags, s: S) -> Result<S::Ok, S::Error> {
     m.serialize_entry("plan_swapped", &f.plan_swapped)?;
     m.serialize_entry("projection_fallback", &f.projection_fallback)?;
     m.serialize_entry("online_fallback", &f.online_fallback)?;
+    m.serialize_entry("ik_failed", &f.ik_failed)?;
     m.end()
 }
 
@@ -102,7 +105,8 @@ pub struct CycleRecord {
     pub position: [f64; 3],
     /// The correction per axis after this cycle: x, y, z in mm, A, B, C in degrees (the
     /// engine's `total`: what was sent in absolute mode, the sum of what was sent in relative
-    /// mode; the quantity the plan's curve gives).
+    /// mode; the quantity the plan's curve gives). With joint corrections (AK) the six values
+    /// are A1..A6 in degrees.
     #[serde(serialize_with = "ser_axes")]
     pub correction: PerAxis<f64>,
     /// The envelope's decisions and the session's events (the engine's flags, as

@@ -55,7 +55,7 @@ pub use ipoc::{Continuity, Ignored, IpocTracker, IpocVerdict};
 pub use protocol::{EthernetConfig, Root};
 pub use session::{
     ControllerFilter, CoreConfig, CoreCounters, CoreError, CoreEvent, Handled, PeerPolicy,
-    PlanSwap, RsiCore, correction_space,
+    PlanSwap, RsiCore, correction_space, has_correction_element, joint_correction_element,
 };
 pub use state::SessionSnapshot;
 pub use time::Timestamp;

@@ -436,17 +436,34 @@ fn check_axes(
     Ok(())
 }
 
-/// A hint for a context whose RECEIVE list carries a joint correction (an element with
-/// A1..A6, as the ROS drivers' `AK`): how to use it.
-fn joint_element_hint(ethernet: &EthernetConfig) -> String {
+/// The RECEIVE element that carries a joint correction (all of `A1` .. `A6`, as the public
+/// ROS drivers' `AK`), when the context has one: the first in config order.
+pub fn joint_correction_element(ethernet: &EthernetConfig) -> Option<&str> {
     let receive = ethernet.receive_layout();
     ethernet
         .receive_elements()
         .iter()
         .filter_map(|e| e.tag.strip_suffix(".A1"))
-        .find(|element| {
-            (2..=6).all(|i| receive.slot(&format!("{element}.A{i}")).is_some())
+        .find(|element| (2..=6).all(|i| receive.slot(&format!("{element}.A{i}")).is_some()))
+}
+
+/// Whether the RECEIVE list has any value of `element` (`element.X` .. `element.C` or
+/// `element.A1` .. `element.A6`).
+pub fn has_correction_element(ethernet: &EthernetConfig, element: &str) -> bool {
+    let receive = ethernet.receive_layout();
+    [CorrectionSpace::Cartesian, CorrectionSpace::Joint]
+        .iter()
+        .any(|space| {
+            Axis::ALL
+                .iter()
+                .any(|a| receive.slot(&format!("{element}.{}", space.attribute(*a))).is_some())
         })
+}
+
+/// A hint for a context whose RECEIVE list carries a joint correction (an element with
+/// A1..A6, as the ROS drivers' `AK`): how to use it.
+fn joint_element_hint(ethernet: &EthernetConfig) -> String {
+    joint_correction_element(ethernet)
         .map(|element| {
             format!(
                 "; it has `{element}` A1..A6, a joint correction (AXISCORR): set `correction = \"{element}\"` in [protocol]"

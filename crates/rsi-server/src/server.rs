@@ -155,9 +155,12 @@ pub struct StopOutcome {
     pub ramped_out: bool,
     /// Whether a second request ended the ramp-out at once.
     pub aborted: bool,
-    /// The total correction of the last reply sent (x, y, z mm, A, B, C degrees): non-zero
-    /// when the controller stopped answering before the ramp-out ended, or it was aborted.
+    /// The total correction of the last reply sent (x, y, z mm, A, B, C degrees; A1..A6
+    /// degrees for joint corrections): non-zero when the controller stopped answering before
+    /// the ramp-out ended, or it was aborted.
     pub last_sent: plan::PerAxis<f64>,
+    /// What the six values of `last_sent` are: Cartesian (RKorr) or joint (AK) corrections.
+    pub space: rsi_proto::CorrectionSpace,
 }
 
 /// A stop request from outside the loop (a signal handler): the number of requests so far.
@@ -235,7 +238,7 @@ impl std::fmt::Display for ServerSummary {
                 write!(
                     f,
                     "\nWARNING: stop: {why}; the controller may hold the last value sent: {}",
-                    format_correction(&stop.last_sent)
+                    format_correction(&stop.last_sent, stop.space)
                 )?;
             }
         }
@@ -243,12 +246,13 @@ impl std::fmt::Display for ServerSummary {
     }
 }
 
-/// A correction as `y -2.6530 mm, z -7.2920 mm, b 0.1860 deg` (non-zero axes; `zero` if none).
-pub fn format_correction(v: &plan::PerAxis<f64>) -> String {
+/// A correction as `y -2.6530 mm, z -7.2920 mm, b 0.1860 deg`, or in joint space
+/// `a2 0.0120 deg, a3 -0.0310 deg` (non-zero values; `zero` if none).
+pub fn format_correction(v: &plan::PerAxis<f64>, space: rsi_proto::CorrectionSpace) -> String {
     let parts: Vec<String> = v
         .iter()
         .filter(|(_, x)| **x != 0.0)
-        .map(|(a, x)| format!("{a} {x:.4} {}", a.unit()))
+        .map(|(a, x)| format!("{} {x:.4} {}", space.label(a), space.unit(a)))
         .collect();
     if parts.is_empty() {
         "zero".into()
@@ -483,7 +487,7 @@ impl Server {
                     tracing::info!(
                         ramp_out_cycles = self.core.engine().config().ramp_out_cycles,
                         "stop requested: ramping out from {} (a second stop request ends at once)",
-                        format_correction(&self.core.last_sent())
+                        format_correction(&self.core.last_sent(), self.core.engine().config().space)
                     );
                 }
             }
@@ -491,7 +495,7 @@ impl Server {
                 aborted = true;
                 tracing::warn!(
                     "second stop request: ending now, without finishing the ramp-out; the controller may hold {}",
-                    format_correction(&self.core.last_sent())
+                    format_correction(&self.core.last_sent(), self.core.engine().config().space)
                 );
                 break;
             }
@@ -644,13 +648,14 @@ impl Server {
             } else if !aborted {
                 tracing::warn!(
                     "stop: the controller stopped answering before the ramp-out ended; it may hold {}",
-                    format_correction(&last_sent)
+                    format_correction(&last_sent, self.core.engine().config().space)
                 );
             }
             summary.stop = Some(StopOutcome {
                 ramped_out,
                 aborted,
                 last_sent,
+                space: self.core.engine().config().space,
             });
         }
         summary.turnaround = if hist.is_empty() {

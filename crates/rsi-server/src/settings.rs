@@ -299,6 +299,20 @@ impl ServeSettings {
         }
     }
 
+    /// The `[protocol]` elements for a controller config: as set, except that a context
+    /// whose RECEIVE list has nothing of the configured correction element (`RKorr` by
+    /// default) but a joint correction (an element with A1..A6, as the public ROS drivers'
+    /// `AK`) is answered with that one ([`rsi_proto::joint_correction_element`]).
+    pub fn protocol_for(&self, ethernet: &EthernetConfig) -> CoreConfig {
+        let mut protocol = self.protocol.clone();
+        if !rsi_proto::has_correction_element(ethernet, &protocol.correction)
+            && let Some(element) = rsi_proto::joint_correction_element(ethernet)
+        {
+            protocol.correction = element.to_string();
+        }
+        protocol
+    }
+
     /// The engine settings for a plan and a controller config, and the robot model when it
     /// is needed: Cartesian limits, or joint limits when the config's correction element
     /// carries A1..A6 ([`rsi_proto::correction_space`]; mapped with the robot model). The
@@ -308,7 +322,7 @@ impl ServeSettings {
         plan: &plan::Plan,
         ethernet: &EthernetConfig,
     ) -> Result<(EngineConfig, Option<deflection::RobotModel>), SessionError> {
-        let space = rsi_proto::correction_space(ethernet, &self.protocol.correction)?;
+        let space = rsi_proto::correction_space(ethernet, &self.protocol_for(ethernet).correction)?;
         let needs_robot = space == CorrectionSpace::Joint
             || self.online.mode != rsi_proto::online::OnlineMode::Off;
         let robot = if needs_robot {
@@ -334,7 +348,8 @@ impl ServeSettings {
         let (engine, _) = self
             .engine_config_for(plan, ethernet)
             .map_err(|e| e.to_string())?;
-        PlanSwap::prepare(ethernet, &self.protocol, plan, engine).map_err(|e| e.to_string())
+        PlanSwap::prepare(ethernet, &self.protocol_for(ethernet), plan, engine)
+            .map_err(|e| e.to_string())
     }
 
     /// The session core for a plan and a controller config: the one place where serve,
@@ -348,15 +363,12 @@ impl ServeSettings {
         let policy = self.peer_policy().map_err(SessionError::Controller)?;
         let (engine, robot) = self.engine_config_for(plan, &ethernet)?;
         let evaluator = plan::PlanEvaluator::new(plan);
+        let protocol = self.protocol_for(&ethernet);
         let core = match &robot {
-            Some(r) => RsiCore::new_with_robot(
-                ethernet,
-                evaluator,
-                engine,
-                self.protocol.clone(),
-                r.clone(),
-            )?,
-            None => RsiCore::new(ethernet, evaluator, engine, self.protocol.clone())?,
+            Some(r) => {
+                RsiCore::new_with_robot(ethernet, evaluator, engine, protocol, r.clone())?
+            }
+            None => RsiCore::new(ethernet, evaluator, engine, protocol)?,
         }
         .with_policy(policy);
         let Some(robot) = robot.filter(|_| self.online.mode != rsi_proto::online::OnlineMode::Off)
