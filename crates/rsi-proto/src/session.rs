@@ -454,9 +454,11 @@ pub fn has_correction_element(ethernet: &EthernetConfig, element: &str) -> bool 
     [CorrectionSpace::Cartesian, CorrectionSpace::Joint]
         .iter()
         .any(|space| {
-            Axis::ALL
-                .iter()
-                .any(|a| receive.slot(&format!("{element}.{}", space.attribute(*a))).is_some())
+            Axis::ALL.iter().any(|a| {
+                receive
+                    .slot(&format!("{element}.{}", space.attribute(*a)))
+                    .is_some()
+            })
         })
 }
 

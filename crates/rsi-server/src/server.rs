@@ -487,7 +487,10 @@ impl Server {
                     tracing::info!(
                         ramp_out_cycles = self.core.engine().config().ramp_out_cycles,
                         "stop requested: ramping out from {} (a second stop request ends at once)",
-                        format_correction(&self.core.last_sent(), self.core.engine().config().space)
+                        format_correction(
+                            &self.core.last_sent(),
+                            self.core.engine().config().space
+                        )
                     );
                 }
             }

@@ -365,9 +365,7 @@ impl ServeSettings {
         let evaluator = plan::PlanEvaluator::new(plan);
         let protocol = self.protocol_for(&ethernet);
         let core = match &robot {
-            Some(r) => {
-                RsiCore::new_with_robot(ethernet, evaluator, engine, protocol, r.clone())?
-            }
+            Some(r) => RsiCore::new_with_robot(ethernet, evaluator, engine, protocol, r.clone())?,
             None => RsiCore::new(ethernet, evaluator, engine, protocol)?,
         }
         .with_policy(policy);

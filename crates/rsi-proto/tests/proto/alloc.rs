@@ -234,6 +234,53 @@ fn online_compensation_allocates_nothing_per_cycle() {
     );
 }
 
+/// Joint corrections (AK, issue 14) add no allocation to the cycle: the session core with the
+/// kuka_experimental context in a closed loop with the test's AXISCORR controller, 10,000
+/// cycles (each a forward and an inverse kinematics in the engine).
+#[test]
+fn joint_corrections_allocate_nothing_per_cycle() {
+    use crate::joint::{AxisController, ak_core};
+    let plan = plan::paper_plan();
+    let robot = deflection::RobotModel::kr500_2mt();
+    let mut core = ak_core(&plan, &robot);
+    let mut ctl = AxisController::new(&plan, &robot);
+    let n = 10_100u64;
+    // The program's joints prepared up front; the telegrams depend on the replies.
+    let programs: Vec<_> = (0..n)
+        .map(|k| ctl.program_joints(0.05 + 0.9 * k as f64 / n as f64))
+        .collect();
+    let mut out = Vec::with_capacity(4096);
+    let mut cycle = |k: u64, ctl: &mut AxisController, out: &mut Vec<u8>| {
+        let t = ctl.telegram(&programs[k as usize], 1_000 + 12 * k);
+        let now = Timestamp::from_nanos(12_000_000 * k);
+        let handled = core.handle(now, PEER, &t, out);
+        assert!(matches!(handled, Handled::Reply { .. }), "cycle {k}");
+        ctl.take_reply(out);
+    };
+    for k in 0..100 {
+        cycle(k, &mut ctl, &mut out);
+    }
+    // The telegrams are built and the replies read outside the count.
+    let mut inside = 0u64;
+    for k in 100..n {
+        let t = ctl.telegram(&programs[k as usize], 1_000 + 12 * k);
+        let now = Timestamp::from_nanos(12_000_000 * k);
+        let mut replied = false;
+        inside += allocations(|| {
+            replied = matches!(core.handle(now, PEER, &t, &mut out), Handled::Reply { .. });
+        });
+        assert!(replied, "cycle {k}");
+        ctl.take_reply(&out);
+    }
+    assert_eq!(inside, 0, "{inside} allocations in 10,000 AK cycles");
+    assert_eq!(core.engine().counters().ik_failures, 0);
+    assert!(
+        ctl.applied.iter().any(|v| v.abs() > 0.1),
+        "{:?}",
+        ctl.applied
+    );
+}
+
 #[test]
 fn the_scanner_and_the_general_tokenizer_allocate_nothing() {
     let config = EthernetConfig::default_imfree();

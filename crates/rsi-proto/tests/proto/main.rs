@@ -12,6 +12,7 @@ mod configs;
 mod differential;
 mod engine;
 mod hostile;
+mod joint;
 mod online;
 mod props;
 mod session;

@@ -38,6 +38,10 @@ pub(crate) fn configs() -> &'static [EthernetConfig] {
             .iter()
             .filter_map(|f| EthernetConfig::load(f).ok())
             .collect();
+        // The embedded configs for joint corrections (RECEIVE AK.A1..A6) and the sensor.
+        configs.push(EthernetConfig::with_axis_correction());
+        configs.push(EthernetConfig::with_axis_correction_and_force_sensor());
+        configs.push(EthernetConfig::with_force_sensor());
         configs.push(EthernetConfig::default_imfree());
         assert!(configs.len() >= 18, "{} configs", configs.len());
         configs
