@@ -240,3 +240,46 @@ fn every_test_seam_is_compensated_with_a_perfect_model() {
         );
     }
 }
+
+/// Joint-space corrections (issue 14): `fsw-rsi experiment --correction ak` with the linear
+/// truth, the server answering `<AK A1..A6>` and the simulated controller adding them to its
+/// joints (AXISCORR), compensates as RKorr does: RMS lateral below 0.05 mm, measured by the
+/// simulator on its true TCP. 10x the paper's speed, to keep the test short.
+#[test]
+fn experiment_with_joint_corrections_compensates_the_lateral_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_fsw-rsi"))
+        .args([
+            "experiment",
+            "--correction",
+            "ak",
+            "--truth",
+            "linear",
+            "--json",
+            "--speed",
+            "3000",
+            "--reply-timeout-ms",
+            "1000",
+            "--out",
+        ])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout)
+        .unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&o.stdout)));
+    assert_eq!(v["truth"], "linear", "{v}");
+    for run in ["compensated", "uncompensated"] {
+        assert_eq!(v[run]["completed"], true, "{v}");
+        assert_eq!(v[run]["rejected"], 0, "{v}");
+    }
+    let (c, u) = (
+        v["compensated"]["rms_lateral_mm"].as_f64().unwrap(),
+        v["uncompensated"]["rms_lateral_mm"].as_f64().unwrap(),
+    );
+    assert!(c < 0.05, "compensated RMS lateral with AK {c} mm");
+    assert!(u > 1.0, "uncompensated RMS lateral {u} mm");
+    // The controller's log says the server's replies were joint corrections.
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(stderr.contains(" a5 "), "{stderr}");
+}

@@ -201,3 +201,93 @@ fn serve_check_warns_of_an_envelope_beyond_poscorr_and_fails_on_a_bad_file() {
     assert!(!out.status.success());
     assert!(stderr.contains("absent.json"), "{stderr}");
 }
+
+/// The config for joint corrections is shipped as embedded, with the lists of the public ROS
+/// driver's context (kuka_experimental KR C4: the same SEND and RECEIVE tags).
+#[test]
+fn joint_correction_controller_file_is_the_embedded_one() {
+    let path = format!("{ROOT}/config/kuka/RSI_EthernetConfig_ak.xml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    assert_eq!(
+        text,
+        rsi_proto::protocol::AK_ETHERNET_CONFIG_XML,
+        "config/kuka/ and the embedded config for joint corrections differ"
+    );
+    let ours = EthernetConfig::load(&path).unwrap();
+    let theirs = EthernetConfig::load(format!(
+        "{ROOT}/testdata/rsi-configs/kuka_experimental/KR_C4/ros_rsi_ethernet.xml"
+    ))
+    .unwrap();
+    let tags = |c: &EthernetConfig| {
+        [c.send_elements(), c.receive_elements()]
+            .map(|list| list.iter().map(|e| e.tag.clone()).collect::<Vec<_>>())
+    };
+    assert_eq!(tags(&ours), tags(&theirs));
+}
+
+/// A context built like the public ROS drivers' (kuka_experimental: RECEIVE `AK.A1..A6` only,
+/// no `RKorr`) is accepted at start with the default settings: answered with joint corrections
+/// (AXISCORR) within a per-joint envelope from the plan. It was refused before issue 14.
+#[test]
+fn a_kuka_experimental_context_is_accepted_at_start_with_joint_corrections() {
+    for controller in ["KR_C4", "KR_C2"] {
+        let file = format!(
+            "{ROOT}/testdata/rsi-configs/kuka_experimental/{controller}/ros_rsi_ethernet.xml"
+        );
+        let settings = ServeSettings {
+            ethernet_config: Some(file.clone().into()),
+            ..ServeSettings::default()
+        };
+        let session = settings
+            .load_session()
+            .unwrap_or_else(|e| panic!("{controller}: {e}"));
+        let engine = session.core.engine().config();
+        assert_eq!(
+            engine.space,
+            rsi_proto::CorrectionSpace::Joint,
+            "{controller}"
+        );
+        assert_eq!(settings.protocol_for(&session.ethernet).correction, "AK");
+        for (axis, l) in engine.limits.iter() {
+            assert!(
+                l.total > 0.0 && l.total < 5.0 && l.per_cycle > 0.0,
+                "{controller} {axis:?}: {l:?}"
+            );
+        }
+
+        // serve --check says so, and exits 0.
+        let out = check(&["--ethernet-config", &file, "--json"]);
+        assert!(
+            out.status.success(),
+            "{controller}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+        assert_eq!(v["correction"]["element"], "AK", "{v}");
+        assert_eq!(v["correction"]["space"], "joint", "{v}");
+        for joint in ["a1", "a2", "a3", "a4", "a5", "a6"] {
+            let total = v["envelope"]["limits"][joint]["total"].as_f64();
+            assert!(total.is_some_and(|t| t > 0.0), "{joint}: {v}");
+        }
+    }
+    // The Cartesian element named explicitly in a context without it is still refused, with
+    // the joint element named in the message.
+    let file = format!("{ROOT}/testdata/rsi-configs/kuka_experimental/KR_C4/ros_rsi_ethernet.xml");
+    let text = std::fs::read_to_string(&file).unwrap();
+    let mixed = text.replace(
+        r#"<ELEMENT TAG="AK.A6" TYPE="DOUBLE" INDX="6" HOLDON="1" />"#,
+        r#"<ELEMENT TAG="AK.A6" TYPE="DOUBLE" INDX="6" HOLDON="1" />
+         <ELEMENT TAG="RKorr.X" TYPE="DOUBLE" INDX="7" HOLDON="1" />"#,
+    );
+    assert_ne!(mixed, text);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("mixed.xml");
+    std::fs::write(&path, mixed).unwrap();
+    let out = check(&["--ethernet-config", path.to_str().unwrap()]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("RKorr.Y") && stderr.contains("correction = \"AK\""),
+        "{stderr}"
+    );
+}

@@ -186,9 +186,11 @@ pub const DEFAULT_RESTART_GAP_CYCLES: u64 = 100;
 /// Default margin added to the plan's largest joint correction for a joint's total limit,
 /// degrees (joint space).
 pub const DEFAULT_JOINT_MARGIN_DEG: f64 = 0.1;
-/// Default per-cycle limit of a joint correction, degrees per cycle (joint space): 0.005° of
-/// A1 moves the TCP of a KR500 at 2.5 m reach by 0.22 mm.
-pub const DEFAULT_JOINT_PER_CYCLE_DEG: f64 = 0.005;
+/// Default per-cycle limit of a joint correction, degrees per cycle (joint space): the
+/// Cartesian angle axes' default. 0.02° of A1 moves the TCP of a KR500 at 2.5 m reach by
+/// 0.87 mm; a tighter limit keeps the wrist (A5 needs the largest joint correction of the
+/// paper's plan, about 2°) from following the plan at 20 times the paper's speed.
+pub const DEFAULT_JOINT_PER_CYCLE_DEG: f64 = 0.02;
 /// How finely [`Envelope::joint_engine_config`] samples the plan, samples along it.
 const JOINT_LIMIT_SAMPLES: u32 = 1000;
 
