@@ -7,6 +7,9 @@
 //! Criterion measures the cycle; then the cycle and the baselines are timed interleaved (round
 //! after round, the same load for all) and a table of medians with ratios is printed.
 //!
+//! The same cycle with joint corrections (AK, the kuka_experimental context: one forward and
+//! one inverse kinematics more) is timed in the interleaved table.
+//!
 //! Run: `cargo bench -p rsi-proto --bench cycle`.
 
 mod common;
@@ -63,6 +66,81 @@ fn core_cycle(telegrams: &[Vec<u8>]) -> impl FnMut() -> bool + '_ {
     }
 }
 
+/// Telegrams of the kuka_experimental context (RIst, RSol, AIPos, ASPos, Delay; RECEIVE AK):
+/// the program's joints along the paper's seam, their TCP pose.
+fn ak_telegrams(n: usize) -> Vec<Vec<u8>> {
+    let plan = plan::paper_plan();
+    let robot = deflection::RobotModel::kr500_2mt();
+    let eval = plan::PlanEvaluator::new(&plan);
+    let config = EthernetConfig::with_axis_correction();
+    let layout = config.send_layout();
+    let mut values = layout.new_values();
+    (0..n)
+        .map(|k| {
+            let pose = eval.program_pose_at_u(0.05 + 0.9 * k as f64 / n as f64);
+            let q = robot
+                .inverse_pose(&pose, plan.inputs.configuration)
+                .unwrap();
+            let p = [pose.x, pose.y, pose.z, pose.a, pose.b, pose.c];
+            for i in 0..6 {
+                let (c, j) = (["X", "Y", "Z", "A", "B", "C"][i], i + 1);
+                for (tag, v) in [
+                    (format!("RIst.{c}"), p[i]),
+                    (format!("RSol.{c}"), p[i]),
+                    (format!("AIPos.A{j}"), q[i].to_degrees()),
+                    (format!("ASPos.A{j}"), q[i].to_degrees()),
+                ] {
+                    values.set(layout.slot(&tag).unwrap(), v).unwrap();
+                }
+            }
+            values.set(layout.slot("Delay.D").unwrap(), 0.0).unwrap();
+            let mut out = Vec::new();
+            layout
+                .write(
+                    rsi_proto::protocol::Root::Rob,
+                    "ImFree",
+                    &values,
+                    3_312_758 + 4 * k as u64,
+                    &mut out,
+                    4,
+                )
+                .unwrap();
+            out
+        })
+        .collect()
+}
+
+/// The session core with joint corrections (AK) and a closure feeding it the next telegram.
+fn ak_cycle(telegrams: &[Vec<u8>]) -> impl FnMut() -> bool + '_ {
+    let plan = plan::paper_plan();
+    let robot = deflection::RobotModel::kr500_2mt();
+    let mut core = RsiCore::new_with_robot(
+        EthernetConfig::with_axis_correction(),
+        plan::PlanEvaluator::new(&plan),
+        rsi_proto::Envelope::default()
+            .joint_engine_config(&plan, &robot)
+            .unwrap(),
+        CoreConfig {
+            correction: "AK".into(),
+            ..CoreConfig::default()
+        },
+        robot,
+    )
+    .unwrap();
+    let mut out = Vec::with_capacity(4096);
+    let mut k = 0usize;
+    let peer: std::net::SocketAddr = "192.168.1.10:49001".parse().unwrap();
+    move || {
+        let t = &telegrams[k % telegrams.len()];
+        k += 1;
+        let now = rsi_proto::Timestamp::from_nanos(4_000_000 * k as u64);
+        matches!(
+            black_box(core.handle(now, peer, black_box(t), &mut out)),
+            Handled::Reply { .. }
+        )
+    }
+}
+
 fn main() {
     let telegrams = variants(10_000);
     let mut c = Criterion::default().configure_from_args();
@@ -74,15 +152,20 @@ fn main() {
 
     // A fresh core: the IPOCs start again from the first telegram.
     let mut cycle = core_cycle(&telegrams);
+    let ak = ak_telegrams(10_000);
+    let mut joint_cycle = ak_cycle(&ak);
     let mut replies = 0u64;
+    let mut ak_replies = 0u64;
     let mut out = Vec::with_capacity(512);
     let mut cases = common::baseline_cases(&mut out, "ImFree");
-    cases.extend([Case::new(
-        "RsiCore::handle (parse + evaluate + write)",
-        || {
+    cases.extend([
+        Case::new("RsiCore::handle (parse + evaluate + write)", || {
             replies += u64::from(cycle());
-        },
-    )]);
+        }),
+        Case::new("RsiCore::handle with AK (+ FK and IK)", || {
+            ak_replies += u64::from(joint_cycle());
+        }),
+    ]);
     let (rounds, batch) = (3000, 40);
     let timings = interleaved(&mut cases, rounds, batch);
     drop(cases);
@@ -94,6 +177,7 @@ fn main() {
     );
     // The 10,000 telegrams are fed round and round: where the IPOC falls back to the first
     // one the core does not answer that telegram (stale), as it should.
+    println!("(AK: {ak_replies} replies to {fed} telegrams)");
     println!(
         "({replies} replies to {fed} telegrams; the unanswered ones are the IPOC falling back \
          every 10,000 telegrams)"

@@ -8,7 +8,9 @@
 //! increments in relative mode), finds the program's pose FK(q_prog) on the program path
 //! (its position, as for RKorr), and answers
 //!
-//!     AK = IK(apply_correction(FK(q_prog), P_ext)) − q_prog
+//! ```text
+//! AK = IK(apply_correction(FK(q_prog), P_ext)) − q_prog
+//! ```
 //!
 //! in the configuration q_prog is in (A1..A6 differences wrapped to (−180°, 180°]): the joints
 //! that put the tool where the Cartesian correction P_ext would, compensation and path offset
