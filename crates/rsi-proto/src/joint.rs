@@ -173,7 +173,7 @@ impl JointMapper {
             }
         };
         let ak = joint_correction(&self.robot, &at.q, &at.pose, p_ext, cfg)?;
-        if ak.iter().any(|v| !(v.abs() <= BRANCH_JUMP_DEG)) {
+        if ak.iter().any(|v| v.is_nan() || v.abs() > BRANCH_JUMP_DEG) {
             // The program may be in another configuration now: look again next cycle.
             self.configuration = None;
             return Err(JointFault::Branch);

@@ -114,7 +114,7 @@ impl AxisController {
     /// and ASPos then carry the program's pose).
     pub(crate) fn telegram_of(&mut self, reported: [f64; 6], ipoc: u64) -> Vec<u8> {
         const SENTINEL: f64 = 4321.1234;
-        let wild = |v: f64| !(v.abs() < 1e9);
+        let wild = |v: f64| v.is_nan() || v.abs() >= 1e9;
         let sane: [f64; 6] = std::array::from_fn(|i| {
             if wild(reported[i]) {
                 self.applied[i]
