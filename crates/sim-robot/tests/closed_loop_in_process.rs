@@ -124,3 +124,52 @@ fn full_truth_in_process() {
     );
     assert!(comp.rms_along_track_mm > 1.0, "{comp:?}");
 }
+
+/// Joint corrections (AXISCORR, issue 14): the controller's context has `AK.A1..A6` in RECEIVE
+/// and it adds them to its program's joints; the session core answers AK. The lateral error
+/// is measured on the true TCP as for RKorr: compensated below 0.05 mm, uncompensated the
+/// deflection's millimetres. 10x the paper's speed, to keep it short.
+#[test]
+fn joint_corrections_in_process() {
+    let robot = deflection::RobotModel::kr500_2mt();
+    let run = |compensate: bool| {
+        let plan = plan(compensate);
+        let mut cfg = SimConfig::paper();
+        cfg.truth = sim_robot::TruthModel::linear();
+        cfg.program.speed_mm_per_min = 3000.0;
+        cfg.ethernet = rsi_proto::EthernetConfig::with_axis_correction();
+        cfg.controller.correction = "AK".into();
+        let mut core = RsiCore::new_with_robot(
+            cfg.ethernet.clone(),
+            plan::PlanEvaluator::new(&plan),
+            rsi_proto::Envelope::default()
+                .joint_engine_config(&plan, &robot)
+                .unwrap(),
+            CoreConfig {
+                correction: "AK".into(),
+                ..CoreConfig::default()
+            },
+            robot.clone(),
+        )
+        .unwrap();
+        let mut sim = Simulation::new(cfg).unwrap();
+        assert_eq!(sim.controller().space(), rsi_proto::CorrectionSpace::Joint);
+        drive(&mut core, &mut sim);
+        assert_eq!(core.engine().counters().ik_failures, 0);
+        sim.summary()
+    };
+    let comp = run(true);
+    let uncomp = run(false);
+    assert!(comp.completed && uncomp.completed, "{comp:?}");
+    assert_eq!(comp.rejected, 0);
+    assert!(
+        comp.rms_lateral_mm < 0.05,
+        "AK compensated {}",
+        comp.rms_lateral_mm
+    );
+    assert!(
+        uncomp.rms_lateral_mm > 1.0,
+        "uncompensated {}",
+        uncomp.rms_lateral_mm
+    );
+}
