@@ -41,17 +41,8 @@ fn variants(n: usize) -> Vec<Vec<u8>> {
         .collect()
 }
 
-/// The session core of `fsw-rsi serve` with the default config and the paper's plan, and a
-/// closure that feeds it the next telegram 4 ms after the previous one.
-fn core_cycle(telegrams: &[Vec<u8>]) -> impl FnMut() -> bool + '_ {
-    let plan = plan::paper_plan();
-    let mut core = RsiCore::new(
-        EthernetConfig::default_imfree(),
-        plan::PlanEvaluator::new(&plan),
-        EngineConfig::from_plan(&plan),
-        CoreConfig::default(),
-    )
-    .unwrap();
+/// A closure that feeds `core` the next telegram 4 ms after the previous one.
+fn feeder(mut core: RsiCore, telegrams: &[Vec<u8>]) -> impl FnMut() -> bool + '_ {
     let mut out = Vec::with_capacity(4096);
     let mut k = 0usize;
     let peer: std::net::SocketAddr = "192.168.1.10:49001".parse().unwrap();
@@ -64,6 +55,20 @@ fn core_cycle(telegrams: &[Vec<u8>]) -> impl FnMut() -> bool + '_ {
             Handled::Reply { .. }
         )
     }
+}
+
+/// The session core of `fsw-rsi serve` with the default config and the paper's plan, and a
+/// closure that feeds it the next telegram 4 ms after the previous one.
+fn core_cycle(telegrams: &[Vec<u8>]) -> impl FnMut() -> bool + '_ {
+    let plan = plan::paper_plan();
+    let core = RsiCore::new(
+        EthernetConfig::default_imfree(),
+        plan::PlanEvaluator::new(&plan),
+        EngineConfig::from_plan(&plan),
+        CoreConfig::default(),
+    )
+    .unwrap();
+    feeder(core, telegrams)
 }
 
 /// Telegrams of the kuka_experimental context (RIst, RSol, AIPos, ASPos, Delay; RECEIVE AK):
@@ -114,7 +119,7 @@ fn ak_telegrams(n: usize) -> Vec<Vec<u8>> {
 fn ak_cycle(telegrams: &[Vec<u8>]) -> impl FnMut() -> bool + '_ {
     let plan = plan::paper_plan();
     let robot = deflection::RobotModel::kr500_2mt();
-    let mut core = RsiCore::new_with_robot(
+    let core = RsiCore::new_with_robot(
         EthernetConfig::with_axis_correction(),
         plan::PlanEvaluator::new(&plan),
         rsi_proto::Envelope::default()
@@ -127,18 +132,7 @@ fn ak_cycle(telegrams: &[Vec<u8>]) -> impl FnMut() -> bool + '_ {
         robot,
     )
     .unwrap();
-    let mut out = Vec::with_capacity(4096);
-    let mut k = 0usize;
-    let peer: std::net::SocketAddr = "192.168.1.10:49001".parse().unwrap();
-    move || {
-        let t = &telegrams[k % telegrams.len()];
-        k += 1;
-        let now = rsi_proto::Timestamp::from_nanos(4_000_000 * k as u64);
-        matches!(
-            black_box(core.handle(now, peer, black_box(t), &mut out)),
-            Handled::Reply { .. }
-        )
-    }
+    feeder(core, telegrams)
 }
 
 fn main() {
