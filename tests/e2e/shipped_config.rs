@@ -225,15 +225,17 @@ fn joint_correction_controller_file_is_the_embedded_one() {
     assert_eq!(tags(&ours), tags(&theirs));
 }
 
-/// A context built like the public ROS drivers' (kuka_experimental: RECEIVE `AK.A1..A6` only,
+/// A context built like the public ROS drivers' (kuka_experimental, FZI: RECEIVE `AK.A1..A6`,
 /// no `RKorr`) is accepted at start with the default settings: answered with joint corrections
 /// (AXISCORR) within a per-joint envelope from the plan. It was refused before issue 14.
 #[test]
 fn a_kuka_experimental_context_is_accepted_at_start_with_joint_corrections() {
-    for controller in ["KR_C4", "KR_C2"] {
-        let file = format!(
-            "{ROOT}/testdata/rsi-configs/kuka_experimental/{controller}/ros_rsi_ethernet.xml"
-        );
+    for controller in [
+        "kuka_experimental/KR_C4",
+        "kuka_experimental/KR_C2",
+        "fzi_kuka_rsi_driver",
+    ] {
+        let file = format!("{ROOT}/testdata/rsi-configs/{controller}/ros_rsi_ethernet.xml");
         let settings = ServeSettings {
             ethernet_config: Some(file.clone().into()),
             ..ServeSettings::default()
