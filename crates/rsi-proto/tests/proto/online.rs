@@ -145,6 +145,51 @@ fn ten_percent_more_force_gives_ten_percent_more_compensation() {
     }
 }
 
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(32))]
+
+    /// In joint space (AK) the residual is the joints' own give under the wrench difference:
+    /// adding it to the joints moves the TCP (forward kinematics, not the compensator's
+    /// Jacobian) by the planner's Eq. 6 compensation of the measured wrench less that of the
+    /// nominal, to first order.
+    #[test]
+    fn the_joint_residual_moves_the_tcp_by_the_model_compensation(
+        x in 1200.0..1800.0f64, y in -300.0..300.0f64,
+        fx in -2000.0..2000.0f64, fy in -2000.0..2000.0f64, fz in 6000.0..10000.0f64,
+    ) {
+        use rsi_proto::engine::CorrectionSpace;
+        let robot = RobotModel::kr500_2mt();
+        let q = joints(&robot, x, y);
+        let w = [fx, fy, fz, 0.0, 0.0, 0.0];
+        let mut comp = OnlineCompensator::new(settings([0.0; 6]), robot.clone(), nominal());
+        let step = comp.step_in(
+            CorrectionSpace::Joint,
+            Some(deg(&q)),
+            Some(reading(&robot, &q, [0.0; 6], w)),
+            &Vector3::x(),
+        );
+        prop_assert!(step.fault.is_none());
+        let dq = Joints::from_fn(|i, _| step.residual[Axis::ALL[i]].to_radians());
+        let moved = robot.forward_pose(&(q + dq));
+        let at = robot.forward_pose(&q);
+        let tool = robot.tool_rotation(&q);
+        let measured = robot.compensation(&q, &Wrench::new([fx, fy, fz], [0.0; 3])).0;
+        let planned = robot.compensation(&q, &nominal().in_base(&tool, None).unwrap()).0;
+        let expected = [
+            measured.dx - planned.dx,
+            measured.dy - planned.dy,
+            measured.dz - planned.dz,
+        ];
+        let got = [moved.x - at.x, moved.y - at.y, moved.z - at.z];
+        for i in 0..3 {
+            prop_assert!(
+                (got[i] - expected[i]).abs() < 0.005 + 0.02 * expected[i].abs(),
+                "{i}: {got:?} vs {expected:?}"
+            );
+        }
+    }
+}
+
 #[test]
 fn bad_readings_fall_back_to_the_plan_and_say_why() {
     let robot = RobotModel::kr500_2mt();
