@@ -269,6 +269,7 @@ fn experiment_with_joint_corrections_compensates_the_lateral_error() {
     let v: serde_json::Value = serde_json::from_slice(&o.stdout)
         .unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&o.stdout)));
     assert_eq!(v["truth"], "linear", "{v}");
+    assert_eq!(v["correction"], "joint", "{v}");
     for run in ["compensated", "uncompensated"] {
         assert_eq!(v[run]["completed"], true, "{v}");
         assert_eq!(v[run]["rejected"], 0, "{v}");

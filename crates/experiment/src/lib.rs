@@ -275,6 +275,8 @@ pub struct ExperimentReport {
     pub planner_robot: plan::format::RobotInfo,
     /// Its joint stiffness, N·m/rad.
     pub planner_stiffness: [f64; 6],
+    /// The corrections the server sent: Cartesian (RKorr) or joint (AK).
+    pub correction: CorrectionSpace,
 }
 
 /// The paper's figures (section 4.2): RMS lateral deviation with the compensated path and with
@@ -447,6 +449,7 @@ pub fn run_experiment_planned(
         compliance_error,
         planner_robot,
         planner_stiffness,
+        correction: opts.correction,
     })
 }
 
@@ -508,7 +511,7 @@ impl ExperimentReport {
         s
     }
 
-    /// The summary as JSON: the truth, both runs' figures ([`RunSummary`]: `rms_lateral_mm`,
+    /// The summary as JSON: the truth, the correction (`"cartesian"` or `"joint"`), both runs' figures ([`RunSummary`]: `rms_lateral_mm`,
     /// `max_lateral_mm`, `rms_normal_mm`, `max_normal_mm`, `rms_along_track_mm`,
     /// `max_along_track_mm`, `force_rms_error_n`, `force_max_error_n`, `cycles`, `rejected`,
     /// ...), the reduction and the paper's figures.
@@ -522,6 +525,7 @@ impl ExperimentReport {
         };
         serde_json::json!({
             "truth": self.truth.label(),
+            "correction": self.correction,
             "effects": self.truth.effects,
             "compliance_error": self.compliance_error,
             "planner_robot": {
