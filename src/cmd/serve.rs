@@ -36,7 +36,7 @@ pub struct ServeArgs {
     #[arg(long)]
     pub no_realtime: bool,
     /// Which driver runs the loop: a blocking socket, tokio's current-thread runtime on the
-    /// server thread, or tokio's multi-thread runtime [default: tokio-multi, or the config
+    /// server thread, or tokio's multi-thread runtime [default: blocking, or the config
     /// file's `runtime`].
     #[arg(long, value_enum)]
     pub runtime: Option<RuntimeArg>,

@@ -2,8 +2,8 @@
 //! do (issue 11, items 1-3), over real UDP: a controller that comes back on a new source port,
 //! a telegram resent after a missed reply (kuka_experimental and FZI wait 1 s, then resend the
 //! same IPOC with Delay D+1), SIGTERM from systemd, a second signal, a controller that stops
-//! answering during the ramp-out. SIGTERM's ramp-out on the default (tokio-multi) and the
-//! blocking driver (`--runtime`).
+//! answering during the ramp-out. SIGTERM's ramp-out on the default (blocking) and the
+//! tokio-multi driver (`--runtime`).
 
 use std::net::{SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};
@@ -260,18 +260,21 @@ fn a_telegram_resent_after_a_second_continues_the_session() {
 #[test]
 fn sigterm_mid_weld_ramps_out_to_zero() {
     let dir = tempfile::tempdir().unwrap();
-    sigterm_mid_weld(serve(&config(dir.path(), "any")), "tokio-multi");
+    sigterm_mid_weld(serve(&config(dir.path(), "any")), "blocking");
 }
 
-/// The same on the blocking driver: the settings say `runtime = "tokio"`, `--runtime
-/// blocking` overrides it.
+/// The same on tokio's multi-thread driver: the settings say `runtime = "tokio"`, `--runtime
+/// tokio-multi` overrides it.
 #[test]
-fn sigterm_mid_weld_ramps_out_to_zero_on_the_blocking_driver() {
+fn sigterm_mid_weld_ramps_out_to_zero_on_the_tokio_multi_driver() {
     let dir = tempfile::tempdir().unwrap();
     let path = config(dir.path(), "any");
     let text = std::fs::read_to_string(&path).unwrap();
     std::fs::write(&path, format!("runtime = \"tokio\"\n{text}")).unwrap();
-    sigterm_mid_weld(serve_with(&path, &["--runtime", "blocking"]), "blocking");
+    sigterm_mid_weld(
+        serve_with(&path, &["--runtime", "tokio-multi"]),
+        "tokio-multi",
+    );
 }
 
 fn sigterm_mid_weld(server: ServeProcess, runtime: &str) {

@@ -59,7 +59,11 @@ impl Default for RealtimeOptions {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Runtime {
-    /// A blocking socket (`recv_from` with a 20 ms timeout) on the calling thread.
+    /// A blocking socket (`recv_from` with a 20 ms timeout) on the calling thread. The
+    /// default: the lowest median round trip in every loopback-bench row and the lowest server
+    /// turnaround p99 and fewer late replies than tokio-multi in the real-time soak under load
+    /// (docs/performance.md).
+    #[default]
     Blocking,
     /// tokio's current-thread runtime on the calling thread: its I/O driver (epoll) and the
     /// loop on the one (pinned, real-time) thread.
@@ -67,9 +71,8 @@ pub enum Runtime {
     /// tokio's multi-thread runtime (a worker per core, its defaults) with the loop driven
     /// by `block_on` on the calling thread, as `#[tokio::main]` does: the socket's readiness
     /// comes from the workers' I/O driver. The workers take the settings' SCHED_FIFO priority
-    /// and may run on any CPU. The default: the lowest p99 under load in the loopback bench
-    /// (docs/performance.md).
-    #[default]
+    /// and may run on any CPU. The lowest round-trip p99 under load in the loopback bench,
+    /// not borne out by the soak (docs/performance.md).
     TokioMulti,
 }
 
