@@ -62,6 +62,14 @@ const JOINT_ATTRIBUTES: [&str; 6] = ["A1", "A2", "A3", "A4", "A5", "A6"];
 const JOINT_LABELS: [&str; 6] = ["a1", "a2", "a3", "a4", "a5", "a6"];
 
 impl CorrectionSpace {
+    /// In words, for logs: `Cartesian` or `joint`.
+    pub fn name(self) -> &'static str {
+        match self {
+            CorrectionSpace::Cartesian => "Cartesian",
+            CorrectionSpace::Joint => "joint",
+        }
+    }
+
     /// The telegram attribute of the value at `axis`'s place: `X` .. `C`, or `A1` .. `A6`.
     pub fn attribute(self, axis: Axis) -> &'static str {
         match self {

@@ -746,14 +746,17 @@ impl RsiCore {
             held_lo: e.held_lo,
             held_hi: e.held_hi,
             sent_sum: e.sent_sum,
+            space: self.engine.config().space,
         })
     }
 
     /// Offers a saved session to the next telegram: resumed if it continues the saved IPOC
-    /// clock and Delay count (see [`Engine::offer_resume`]).
-    pub fn offer_resume(&mut self, snapshot: SessionSnapshot) {
-        if self.engine.in_session() {
-            return;
+    /// clock and Delay count (see [`Engine::offer_resume`]). Refused (`false`) during a
+    /// session, or when the snapshot holds the other kind of correction than this core sends
+    /// (Cartesian against joint: the values the controller holds would be misread).
+    pub fn offer_resume(&mut self, snapshot: SessionSnapshot) -> bool {
+        if self.engine.in_session() || snapshot.space != self.engine.config().space {
+            return false;
         }
         self.ipoc
             .offer_ended(snapshot.last_ipoc, snapshot.ipoc_step);
@@ -764,6 +767,7 @@ impl RsiCore {
             held_hi: snapshot.held_hi,
             sent_sum: snapshot.sent_sum,
         });
+        true
     }
 
     /// The controller's config.

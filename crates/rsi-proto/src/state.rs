@@ -4,8 +4,11 @@
 
 use plan::PerAxis;
 
+use crate::engine::CorrectionSpace;
+
 /// What a server must remember to resume the controller's session after a restart: the IPOC
-/// clock, the Delay count and the correction state. mm / degrees, base frame.
+/// clock, the Delay count and the correction state: mm / degrees in the base frame, or joint
+/// degrees, as `space` says.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SessionSnapshot {
     /// IPOC of the last telegram answered.
@@ -22,6 +25,9 @@ pub struct SessionSnapshot {
     pub held_hi: PerAxis<f64>,
     /// Relative mode: the sum of the increments sent in the session.
     pub sent_sum: PerAxis<f64>,
+    /// What the six values are: Cartesian (RKorr) or joint (AK) corrections. A server
+    /// configured for the other kind does not resume from it.
+    pub space: CorrectionSpace,
 }
 
 /// Length of the record, bytes.
@@ -37,7 +43,8 @@ fn fnv1a(bytes: &[u8]) -> u64 {
     h
 }
 
-/// The record: magic, last IPOC, IPOC step, Delay count (u64::MAX: none), a flags word, then
+/// The record: magic, last IPOC, IPOC step, Delay count (u64::MAX: none), the correction
+/// space word (1: Cartesian, the only value records had before joint corrections; 2: joint), then
 /// last sent, held low, held high and the relative-mode sum (6 f64 each, little endian), then
 /// an FNV-1a hash of all before it.
 pub fn encode_state(s: &SessionSnapshot) -> [u8; STATE_RECORD_LEN] {
@@ -51,7 +58,7 @@ pub fn encode_state(s: &SessionSnapshot) -> [u8; STATE_RECORD_LEN] {
     put(&mut b, s.last_ipoc);
     put(&mut b, s.ipoc_step);
     put(&mut b, s.last_delay.unwrap_or(u64::MAX));
-    put(&mut b, 1);
+    put(&mut b, space_word(s.space));
     for arr in [&s.last_sent, &s.held_lo, &s.held_hi, &s.sent_sum] {
         for v in arr.as_array() {
             put(&mut b, v.to_bits());
@@ -78,9 +85,11 @@ pub fn decode_state(b: &[u8]) -> Option<SessionSnapshot> {
         w.copy_from_slice(&b[at..at + 8]);
         u64::from_le_bytes(w)
     };
-    if word(3) != 1 {
-        return None;
-    }
+    let space = match word(3) {
+        1 => CorrectionSpace::Cartesian,
+        2 => CorrectionSpace::Joint,
+        _ => return None,
+    };
     let arr = |k: usize| -> PerAxis<f64> {
         let mut a = [0.0; 6];
         for (i, v) in a.iter_mut().enumerate() {
@@ -97,7 +106,15 @@ pub fn decode_state(b: &[u8]) -> Option<SessionSnapshot> {
         held_lo: arr(1),
         held_hi: arr(2),
         sent_sum: arr(3),
+        space,
     })
+}
+
+fn space_word(space: CorrectionSpace) -> u64 {
+    match space {
+        CorrectionSpace::Cartesian => 1,
+        CorrectionSpace::Joint => 2,
+    }
 }
 
 /// The fuzz property of the codec: decoding any bytes never panics; a decoded record encodes
@@ -123,6 +140,7 @@ pub fn codec_property(bytes: &[u8]) -> Result<(), String> {
             || !same(&back.held_lo, &s.held_lo)
             || !same(&back.held_hi, &s.held_hi)
             || !same(&back.sent_sum, &s.sent_sum)
+            || back.space != s.space
         {
             return Err("encode-decode changed the snapshot".into());
         }

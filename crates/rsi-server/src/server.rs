@@ -454,12 +454,21 @@ impl Server {
                 let (file, saved) = open_state(path)?;
                 let loaded = saved.is_some();
                 if let Some(snap) = saved {
-                    tracing::info!(
-                        file = %path.display(),
-                        ipoc = snap.last_ipoc,
-                        "saved session found: resumed if the controller's next telegram continues it"
-                    );
-                    core.offer_resume(snap);
+                    if core.offer_resume(snap) {
+                        tracing::info!(
+                            file = %path.display(),
+                            ipoc = snap.last_ipoc,
+                            "saved session found: resumed if the controller's next telegram continues it"
+                        );
+                    } else {
+                        tracing::warn!(
+                            file = %path.display(),
+                            ipoc = snap.last_ipoc,
+                            "saved session not resumed: it holds {} corrections and this server sends {} ones; the next session starts from zero",
+                            snap.space.name(),
+                            core.engine().config().space.name()
+                        );
+                    }
                 }
                 (Some(file), loaded)
             }

@@ -248,11 +248,13 @@ proptest! {
         step in 0u64..100,
         delay in prop::option::of(0u64..1_000_000),
         values in prop::collection::vec(prop_oneof![-1e6f64..1e6, Just(f64::NAN), Just(f64::INFINITY)], 24),
+        joint in any::<bool>(),
     ) {
         let a = |k: usize| plan::PerAxis::new(std::array::from_fn(|i| values[6 * k + i]));
         let snap = rsi_proto::SessionSnapshot {
             last_ipoc: ipoc, ipoc_step: step, last_delay: delay,
             last_sent: a(0), held_lo: a(1), held_hi: a(2), sent_sum: a(3),
+            space: if joint { rsi_proto::CorrectionSpace::Joint } else { rsi_proto::CorrectionSpace::Cartesian },
         };
         check(faults::props::state_file, &rsi_proto::state::encode_state(&snap))?;
     }
@@ -271,6 +273,8 @@ fn seeds_pass_and_round_trip() {
         (snap.last_ipoc, snap.ipoc_step, snap.last_delay),
         (1_003_600, 12, Some(3))
     );
+    // Written before joint corrections existed: its space word reads as Cartesian.
+    assert_eq!(snap.space, rsi_proto::CorrectionSpace::Cartesian);
     for s in rob_seeds() {
         faults::props::rob_datagram(&s).unwrap();
     }

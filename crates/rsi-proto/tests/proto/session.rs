@@ -182,7 +182,7 @@ fn a_saved_snapshot_resumes_in_a_new_server() {
     assert_eq!(record.len(), STATE_RECORD_LEN);
     assert_eq!(decode_state(&record), Some(snap));
     let mut fresh = core();
-    fresh.offer_resume(decode_state(&record).unwrap());
+    assert!(fresh.offer_resume(decode_state(&record).unwrap()));
     // One cycle missed while the server was down.
     let out = reply(&mut fresh, &telegram(ipoc + 12, 1522.5, 1));
     assert!(out.flags.resumed);
@@ -202,6 +202,22 @@ fn a_saved_snapshot_resumes_in_a_new_server() {
     fresh.offer_resume(bad);
     let out = reply(&mut fresh, &telegram(ipoc + 12, 1522.5, 1));
     assert!(!out.flags.resumed);
+    // A snapshot of joint (AK) corrections is not resumed by a Cartesian server: the values
+    // the controller holds would be read as mm and degrees of another kind.
+    let mut joint = snap;
+    joint.space = rsi_proto::CorrectionSpace::Joint;
+    let record = encode_state(&joint);
+    assert_eq!(decode_state(&record), Some(joint));
+    let mut fresh = core();
+    assert!(!fresh.offer_resume(joint));
+    let out = reply(&mut fresh, &telegram(ipoc + 12, 1522.5, 1));
+    assert!(!out.flags.resumed);
+    assert!(
+        out.total[Z].abs() <= z_limit() + 1e-12 && snap.last_sent[Z].abs() > 10.0 * z_limit(),
+        "a new session ramps in from zero: {} (saved {})",
+        out.total[Z],
+        snap.last_sent[Z]
+    );
 }
 
 /// A plan handed over during a session waits: not in the running session, not in a resumed
