@@ -197,13 +197,15 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<()> {
     let (publisher, monitor) = match settings.monitor.options() {
         Some(opts) => {
             let (publisher, feed) = monitor::channel(monitor::DEFAULT_CAPACITY);
-            let mut info = monitor::MonitorInfo::new("fsw-rsi serve").with_plan(
-                &settings
-                    .plan
-                    .as_ref()
-                    .map_or_else(|| "<the paper's plan>".into(), |p| p.display().to_string()),
-                &session.plan,
-            );
+            let mut info = monitor::MonitorInfo::new("fsw-rsi serve")
+                .with_plan(
+                    &settings
+                        .plan
+                        .as_ref()
+                        .map_or_else(|| "<the paper's plan>".into(), |p| p.display().to_string()),
+                    &session.plan,
+                )
+                .with_correction(engine.space);
             if let Some(c) = &args.config {
                 info = info.with_config(
                     monitor::Fingerprint::of_file("settings", c)

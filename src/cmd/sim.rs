@@ -709,6 +709,7 @@ pub fn experiment(args: ExperimentArgs) -> anyhow::Result<()> {
             let mut info =
                 monitor::MonitorInfo::new("fsw-rsi experiment: compensated, then uncompensated")
                     .with_plan("<the experiment's compensated plan>", &plans.0.plan)
+                    .with_correction(opts.correction)
                     .simulated(true);
             info = info.with_config(match &args.cell.ethernet_config {
                 Some(p) => monitor::Fingerprint::of_file("ethernet config", p)

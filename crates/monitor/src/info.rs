@@ -94,6 +94,10 @@ pub struct MonitorInfo {
     pub config: Vec<Fingerprint>,
     /// Whether the records carry a simulator's ground truth (deviation, true force).
     pub simulated: bool,
+    /// What the six corrections in the records are: `cartesian` (RKorr: X, Y, Z mm, A, B, C
+    /// degrees, base frame) or `joint` (AK: A1..A6 degrees; the page then labels them so and
+    /// does not draw the plan's Cartesian curves behind them).
+    pub correction: rsi_proto::CorrectionSpace,
 }
 
 impl MonitorInfo {
@@ -120,6 +124,12 @@ impl MonitorInfo {
     /// Adds a configuration file's fingerprint.
     pub fn with_config(mut self, fingerprint: Fingerprint) -> Self {
         self.config.push(fingerprint);
+        self
+    }
+
+    /// Says what the six corrections in the records are (Cartesian by default).
+    pub fn with_correction(mut self, space: rsi_proto::CorrectionSpace) -> Self {
+        self.correction = space;
         self
     }
 

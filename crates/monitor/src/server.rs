@@ -198,6 +198,7 @@ struct StatusJson<'a> {
     plan: Option<&'a crate::info::Fingerprint>,
     config: &'a [crate::info::Fingerprint],
     simulated: bool,
+    correction: rsi_proto::CorrectionSpace,
     ring: RingJson,
     stream: StreamJson,
 }
@@ -500,6 +501,7 @@ async fn status(State(st): State<Arc<AppState>>) -> Response {
         plan: st.info.plan.as_ref(),
         config: &st.info.config,
         simulated: st.info.simulated,
+        correction: st.info.correction,
         ring: RingJson {
             capacity: st.feed.capacity(),
             published: st.feed.published(),

@@ -257,22 +257,24 @@ function buildAxisPanels() {
   const planned = new Set(state.plan ? state.plan.axes : []);
   const box = $('corr');
   box.textContent = '';
-  for (const a of AXES) {
+  AXES.forEach((a, i) => {
     const panel = document.createElement('div');
     panel.className = 'panel';
     const t = document.createElement('div');
     t.className = 't';
-    t.textContent = a.toUpperCase() + ' ';
+    t.textContent = (state.joint ? 'A' + (i + 1) : a.toUpperCase()) + ' ';
     const m = document.createElement('span');
     m.className = 'm';
-    m.textContent = UNIT[a] + (planned.has(a) ? ', planned' : ', not in the plan');
+    m.textContent = state.joint
+      ? 'deg, joint correction (AK)'
+      : UNIT[a] + (planned.has(a) ? ', planned' : ', not in the plan');
     t.appendChild(m);
     const c = document.createElement('canvas');
     c.id = 'corr-' + a;
     panel.appendChild(t);
     panel.appendChild(c);
     box.appendChild(panel);
-  }
+  });
 }
 
 function showStatus(st) {
@@ -318,8 +320,14 @@ function connect() {
 
 async function start() {
   try { state.plan = await getJson('/plan'); } catch (e) { state.plan = null; }
+  let st = null;
+  try { st = await getJson('/status'); } catch (e) { setText('conn', 'status unavailable'); }
+  // Joint corrections (AK): the six values are A1..A6 in degrees; the plan's curves are
+  // Cartesian and are not drawn behind them.
+  state.joint = !!(st && st.correction === 'joint');
+  if (state.joint) state.plan = null;
   buildAxisPanels();
-  try { showStatus(await getJson('/status')); } catch (e) { setText('conn', 'status unavailable'); }
+  if (st) showStatus(st);
   try { for (const s of await getJson('/history')) addSample(s); } catch (e) { /* none */ }
   state.dirty = true;
   draw();

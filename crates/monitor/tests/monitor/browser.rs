@@ -56,3 +56,36 @@ fn the_page_loads_in_headless_chromium_and_its_live_values_change() {
     let report = run.stop_producer();
     assert_eq!(report.allocations, 0, "the producer allocated");
 }
+
+/// With joint corrections (AK) the page labels the six plots A1..A6 in degrees and does not draw
+/// the plan's Cartesian curves behind them.
+#[test]
+fn with_joint_corrections_the_page_labels_joints_and_drops_the_cartesian_plan() {
+    if !test_support::require_tools(
+        "with_joint_corrections_the_page_labels_joints_and_drops_the_cartesian_plan",
+        &["chromium"],
+        "apt-get install -y chromium",
+    ) {
+        return;
+    }
+    let mut run = Running::start_with(MonitorOptions::default(), rsi_proto::CorrectionSpace::Joint);
+    run.wait_for_records(5);
+    let url = format!("http://{}/", run.addr);
+    let mut page = Chromium::launch(&url, 1000, 900);
+    page.wait_for(
+        "typeof state !== 'undefined' && state.joint === true",
+        "the status read",
+    );
+    assert_eq!(page.eval("state.plan"), serde_json::Value::Null);
+    let titles = page.eval(
+        "Array.from(document.querySelectorAll('#corr .panel .t')).map(t => t.textContent).join('|')",
+    );
+    let titles = titles.as_str().unwrap_or_default().to_owned();
+    assert!(
+        titles.starts_with("A1 deg, joint correction (AK)") && titles.contains("|A6 "),
+        "{titles}"
+    );
+    page.wait_for(&format!("{BLUE_PIXELS} > 20"), "live points drawn");
+    drop(page);
+    let _ = run.stop_producer();
+}

@@ -24,6 +24,11 @@ pub struct Running {
 
 impl Running {
     pub fn start(options: MonitorOptions) -> Self {
+        Self::start_with(options, rsi_proto::CorrectionSpace::Cartesian)
+    }
+
+    /// As [`Running::start`], the records' six values declared as `space`.
+    pub fn start_with(options: MonitorOptions, space: rsi_proto::CorrectionSpace) -> Self {
         let plan = plan::paper_plan();
         let (publisher, feed) = monitor::channel(monitor::DEFAULT_CAPACITY);
         let info = MonitorInfo::new("monitor test: fake 250 Hz producer")
@@ -33,6 +38,7 @@ impl Running {
                 "rsi-server.toml",
                 b"listen = \"0.0.0.0:49152\"\n",
             ))
+            .with_correction(space)
             .simulated(true);
         let monitor = Monitor::start(
             feed.clone(),
@@ -271,6 +277,7 @@ fn status_plan_and_history_are_json() {
     assert_eq!(v["config"][0]["role"], "settings");
     assert_eq!(v["config"][0]["sha256"].as_str().unwrap().len(), 64);
     assert_eq!(v["simulated"], true);
+    assert_eq!(v["correction"], "cartesian");
     let latest = &v["latest"];
     assert!(latest["ipoc"].as_u64().unwrap() >= 1_000_000);
     for axis in ["x", "y", "z", "a", "b", "c"] {
