@@ -181,9 +181,13 @@ proptest! {
             measured.dz - planned.dz,
         ];
         let got = [moved.x - at.x, moved.y - at.y, moved.z - at.z];
+        // First order: the second-order term of a move of |expected| (up to about 10 mm, some
+        // 0.004 rad of joint motion on a 2 m arm) is a few hundredths of a millimetre on any
+        // component, so the bound scales with the whole move, not with each component.
+        let size = expected.iter().map(|v| v * v).sum::<f64>().sqrt();
         for i in 0..3 {
             prop_assert!(
-                (got[i] - expected[i]).abs() < 0.005 + 0.02 * expected[i].abs(),
+                (got[i] - expected[i]).abs() < 0.005 + 0.005 * size,
                 "{i}: {got:?} vs {expected:?}"
             );
         }
