@@ -6,8 +6,6 @@ use std::net::UdpSocket;
 use std::process::Command;
 use std::time::Duration;
 
-use rsi_proto::protocol::{EthernetConfig, Root};
-
 use crate::support::{BIN, Process};
 
 fn start(args: &[&str]) -> Process {
@@ -21,16 +19,7 @@ fn interrupt(p: Process) -> (String, String) {
 }
 
 fn telegram(ipoc: u64, x: f64) -> Vec<u8> {
-    let config = EthernetConfig::default_imfree();
-    let layout = config.send_layout();
-    let mut v = layout.new_values();
-    v.fill_missing_with_zero();
-    v.set(layout.slot("RIst.X").unwrap(), x).unwrap();
-    let mut out = Vec::new();
-    layout
-        .write(Root::Rob, "KUKA", &v, ipoc, &mut out, 4)
-        .unwrap();
-    out
+    faults::props::good_telegram(ipoc, x, 0)
 }
 
 #[test]

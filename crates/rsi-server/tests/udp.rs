@@ -46,16 +46,7 @@ const STEP: u64 = 12;
 
 /// A `<Rob>` telegram of the default config with RIst X = `x`, the other values zero.
 fn telegram(ipoc: u64, x: f64) -> Vec<u8> {
-    let config = EthernetConfig::default_imfree();
-    let layout = config.send_layout();
-    let mut v = layout.new_values();
-    v.fill_missing_with_zero();
-    v.set(layout.slot("RIst.X").unwrap(), x).unwrap();
-    let mut out = Vec::new();
-    layout
-        .write(Root::Rob, "KUKA", &v, ipoc, &mut out, 4)
-        .unwrap();
-    out
+    faults::props::good_telegram(ipoc, x, 0)
 }
 
 fn x_at(k: u64) -> f64 {

@@ -5,7 +5,9 @@
 use std::net::SocketAddr;
 use std::time::Duration;
 
-use rsi_proto::protocol::{EthernetConfig, Root};
+use rsi_proto::protocol::EthernetConfig;
+
+use crate::support::telegram;
 use rsi_proto::{
     ControllerFilter, CoreConfig, CoreEvent, EngineConfig, Handled, Ignored, PeerPolicy, PlanSwap,
     RsiCore, Timestamp,
@@ -15,21 +17,6 @@ const CYCLE: Duration = Duration::from_millis(12);
 
 fn controller() -> SocketAddr {
     "192.168.1.10:49001".parse().unwrap()
-}
-
-fn telegram(ipoc: u64, x: f64, delay: u64) -> Vec<u8> {
-    let config = EthernetConfig::default_imfree();
-    let layout = config.send_layout();
-    let mut v = layout.new_values();
-    v.fill_missing_with_zero();
-    v.set(layout.slot("RIst.X").unwrap(), x).unwrap();
-    v.set(layout.slot("Delay.D").unwrap(), delay as f64)
-        .unwrap();
-    let mut out = Vec::new();
-    layout
-        .write(Root::Rob, "KUKA", &v, ipoc, &mut out, 4)
-        .unwrap();
-    out
 }
 
 fn core(policy: PeerPolicy) -> RsiCore {

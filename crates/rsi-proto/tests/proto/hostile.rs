@@ -7,7 +7,7 @@
 //! The contents are fed to the session core in process; what needs a socket (oversized
 //! datagrams, a foreign address, a burst of 10,000 datagrams) goes over UDP on loopback to the
 //! server loop (crates/rsi-server/tests/udp.rs). The log lines are checked on the
-//! `fsw-rsi serve` process in tests/hostile_serve.rs at the workspace root.
+//! `fsw-rsi serve` process in tests/e2e/hostile_serve.rs.
 
 use std::net::SocketAddr;
 use std::sync::OnceLock;
@@ -15,8 +15,10 @@ use std::sync::OnceLock;
 use plan::{Axis, PerAxis, PlanEvaluator};
 use rsi_proto::Timestamp;
 use rsi_proto::engine::EngineConfig;
-use rsi_proto::protocol::{EthernetConfig, Malformed, Root, TelegramError};
+use rsi_proto::protocol::{EthernetConfig, Malformed, TelegramError};
 use rsi_proto::session::{CoreConfig, Handled, Ignored, RsiCore};
+
+use crate::support::paper_plan;
 
 /// The controller's address; every datagram of the catalogue comes from it, at time zero.
 const PEER: SocketAddr = SocketAddr::new(
@@ -32,17 +34,6 @@ impl Feed for RsiCore {
     fn feed(&mut self, datagram: &[u8], out: &mut Vec<u8>) -> Handled {
         self.handle(Timestamp::ZERO, PEER, datagram, out)
     }
-}
-
-fn paper_plan() -> &'static plan::Plan {
-    static P: OnceLock<plan::Plan> = OnceLock::new();
-    P.get_or_init(|| {
-        let path = plan::PosePath::paper();
-        let (robot, info) = plan::load_robot(None).unwrap();
-        plan::build_plan(&plan::PlanRequest::paper(&path, &robot, info))
-            .unwrap()
-            .plan
-    })
 }
 
 fn engine_config() -> EngineConfig {
@@ -65,16 +56,7 @@ const WARM: u64 = 300;
 
 /// A `<Rob>` telegram of the default config with RIst X = `x`, the other values zero.
 fn telegram(ipoc: u64, x: f64) -> Vec<u8> {
-    let config = EthernetConfig::default_imfree();
-    let layout = config.send_layout();
-    let mut v = layout.new_values();
-    v.fill_missing_with_zero();
-    v.set(layout.slot("RIst.X").unwrap(), x).unwrap();
-    let mut out = Vec::new();
-    layout
-        .write(Root::Rob, "KUKA", &v, ipoc, &mut out, 4)
-        .unwrap();
-    out
+    crate::support::telegram(ipoc, x, 0)
 }
 
 fn x_at(k: u64) -> f64 {

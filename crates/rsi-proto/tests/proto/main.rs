@@ -16,4 +16,5 @@ mod joint;
 mod online;
 mod props;
 mod session;
+mod support;
 mod telegram;

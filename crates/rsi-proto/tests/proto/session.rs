@@ -9,7 +9,9 @@ use plan::{Axis, PlanEvaluator};
 use rsi_proto::Timestamp;
 use rsi_proto::engine::EngineConfig;
 use rsi_proto::ipoc::{Continuity, IpocTracker, IpocVerdict};
-use rsi_proto::protocol::{EthernetConfig, Root};
+use rsi_proto::protocol::EthernetConfig;
+
+use crate::support::telegram;
 use rsi_proto::session::{CoreConfig, Handled, PlanSwap, RsiCore};
 use rsi_proto::state::{STATE_RECORD_LEN, SessionSnapshot, decode_state, encode_state};
 
@@ -38,21 +40,6 @@ fn core() -> RsiCore {
         CoreConfig::default(),
     )
     .unwrap()
-}
-
-fn telegram(ipoc: u64, x: f64, delay: u64) -> Vec<u8> {
-    let config = EthernetConfig::default_imfree();
-    let layout = config.send_layout();
-    let mut v = layout.new_values();
-    v.fill_missing_with_zero();
-    v.set(layout.slot("RIst.X").unwrap(), x).unwrap();
-    v.set(layout.slot("Delay.D").unwrap(), delay as f64)
-        .unwrap();
-    let mut out = Vec::new();
-    layout
-        .write(Root::Rob, "KUKA", &v, ipoc, &mut out, 4)
-        .unwrap();
-    out
 }
 
 fn reply(core: &mut RsiCore, t: &[u8]) -> rsi_proto::engine::CycleOutput {
