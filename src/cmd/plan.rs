@@ -92,6 +92,26 @@ pub enum ParamArg {
     ArcLength,
 }
 
+impl ProgramArg {
+    /// The value as written on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            ProgramArg::Lin => "lin",
+            ProgramArg::Spline => "spline",
+        }
+    }
+}
+
+impl ParamArg {
+    /// The value as written on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            ParamArg::X => "x",
+            ParamArg::ArcLength => "arc-length",
+        }
+    }
+}
+
 /// Fit the compensated CAD path with Bézier curves and write the plan.
 #[derive(Args, Debug)]
 pub struct PlanArgs {

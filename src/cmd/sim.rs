@@ -17,6 +17,7 @@ use sim_robot::{SimConfig, Simulation};
 use super::common::{
     Progress, check_output_file, check_recording, fixed, parse_socket_addr, prepare_output_dir,
 };
+use super::plan::{ParamArg, ProgramArg};
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
 pub enum PaceArg {
@@ -33,42 +34,6 @@ pub enum TruthArg {
     Full,
     /// The planner's linear law at the commanded joints, a plate at CAD, constant forces.
     Linear,
-}
-
-/// The experiment's robot program.
-#[derive(Clone, Copy, Debug, ValueEnum)]
-pub enum ProgramArg {
-    /// The paper's straight line.
-    Lin,
-    /// A spline through the CAD poses.
-    Spline,
-}
-
-/// The experiment plans' parameter.
-#[derive(Clone, Copy, Debug, ValueEnum)]
-pub enum ParamArg {
-    /// The paper's x.
-    X,
-    /// The arc length along the program path.
-    ArcLength,
-}
-
-impl ProgramArg {
-    fn name(self) -> &'static str {
-        match self {
-            ProgramArg::Lin => "lin",
-            ProgramArg::Spline => "spline",
-        }
-    }
-}
-
-impl ParamArg {
-    fn name(self) -> &'static str {
-        match self {
-            ParamArg::X => "x",
-            ParamArg::ArcLength => "arc-length",
-        }
-    }
 }
 
 /// Which correction the controller takes (and our server sends).
